@@ -1,0 +1,44 @@
+"""Entry point of the ``holo`` command.
+
+Each sub-command lives in its own module of ``holo.cli`` exposing ``register(subparsers)``, which adds
+its parser and sets ``func`` (called with the parsed namespace, returning an exit code). Errors that a
+user can fix are raised as ``holo.errors.HoloError`` and printed as one line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from holo import __version__
+from holo.errors import HoloError
+
+#: Sub-command modules, in the order they are listed by ``holo --help``.
+COMMAND_MODULES: list[str] = []
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="holo", description="Homography-guided localization on OSM maps.")
+    parser.add_argument("--version", action="version", version=f"holo {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except HoloError as exc:
+        print(f"holo {args.command}: error: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""OpenStreetMap: reading, alignment to the dataset frame, spatial index and rasterization."""

@@ -1,0 +1,35 @@
+"""Map elements read from OpenStreetMap, already projected to a local ENU frame (metres)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import shapely
+
+
+@dataclass
+class Road:
+    """A drivable OSM ``highway`` way as a polyline in ENU metres."""
+
+    osm_id: int
+    highway: str
+    coords: np.ndarray  # [N, 2] float64, east/north metres
+    lanes: int | None = None
+    width: float | None = None  # metres, from the `width` tag when present
+    oneway: bool = False
+    tags: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def line(self) -> shapely.LineString:
+        return shapely.LineString(self.coords)
+
+
+@dataclass
+class Building:
+    """A building footprint (closed way or multipolygon relation) in ENU metres, holes kept."""
+
+    osm_id: int
+    polygon: shapely.Polygon | shapely.MultiPolygon
+    height: float | None = None  # metres, from `height` or `building:levels` when present
+    tags: dict[str, str] = field(default_factory=dict)

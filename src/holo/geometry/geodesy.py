@@ -23,7 +23,9 @@ class LocalENU:
 
     def __post_init__(self) -> None:
         if not (-90.0 <= self.lat0 <= 90.0) or not (-180.0 <= self.lon0 <= 180.0):
-            raise ValueError(f"origin ({self.lat0}, {self.lon0}) is not a valid latitude/longitude in degrees")
+            raise ValueError(
+                f"origin ({self.lat0}, {self.lon0}) is not a valid latitude/longitude in degrees"
+            )
         pipeline = (
             "+proj=pipeline +step +proj=unitconvert +xy_in=deg +xy_out=rad "
             "+step +proj=cart +ellps=WGS84 "

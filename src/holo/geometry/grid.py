@@ -57,12 +57,16 @@ class GridSpec:
     def metric_to_pixel_matrix(self, dtype: torch.dtype = torch.float64) -> torch.Tensor:
         """3x3 affine map from (f, l, 1) metres to (u, v, 1) pixels."""
         s = 1.0 / self.mpp
-        return torch.tensor([[0.0, -s, self.width / 2.0], [-s, 0.0, self.height / 2.0], [0, 0, 1]], dtype=dtype)
+        return torch.tensor(
+            [[0.0, -s, self.width / 2.0], [-s, 0.0, self.height / 2.0], [0, 0, 1]], dtype=dtype
+        )
 
     def pixel_to_metric_matrix(self, dtype: torch.dtype = torch.float64) -> torch.Tensor:
         """3x3 affine map from (u, v, 1) pixels to (f, l, 1) metres."""
         m = self.mpp
-        return torch.tensor([[0.0, -m, self.height / 2.0 * m], [-m, 0.0, self.width / 2.0 * m], [0, 0, 1]], dtype=dtype)
+        return torch.tensor(
+            [[0.0, -m, self.height / 2.0 * m], [-m, 0.0, self.width / 2.0 * m], [0, 0, 1]], dtype=dtype
+        )
 
     def metric_to_pixel(self, fl: torch.Tensor) -> torch.Tensor:
         """[..., 2] (forward, left) metres -> [..., 2] continuous (u, v) pixels."""
@@ -76,7 +80,9 @@ class GridSpec:
         l = (self.width / 2.0 - uv[..., 0]) * self.mpp
         return torch.stack([f, l], -1)
 
-    def pixel_centers(self, dtype: torch.dtype = torch.float32, device: torch.device | None = None) -> torch.Tensor:
+    def pixel_centers(
+        self, dtype: torch.dtype = torch.float32, device: torch.device | None = None
+    ) -> torch.Tensor:
         """[H, W, 2] (u, v) coordinates of all pixel centres."""
         v, u = torch.meshgrid(
             torch.arange(self.height, dtype=dtype, device=device) + 0.5,
@@ -85,7 +91,9 @@ class GridSpec:
         )
         return torch.stack([u, v], -1)
 
-    def corners_px(self, dtype: torch.dtype = torch.float32, device: torch.device | None = None) -> torch.Tensor:
+    def corners_px(
+        self, dtype: torch.dtype = torch.float32, device: torch.device | None = None
+    ) -> torch.Tensor:
         """[4, 2] outer corners of the grid in the project's corner order TL, TR, BL, BR."""
         w, h = float(self.width), float(self.height)
         return torch.tensor([[0.0, 0.0], [w, 0.0], [0.0, h], [w, h]], dtype=dtype, device=device)

@@ -86,7 +86,9 @@ def quad_is_valid(quad: torch.Tensor, min_area: float = MIN_QUAD_AREA) -> torch.
     e = torch.roll(ring, -1, dims=-2) - ring
     en = torch.roll(e, -1, dims=-2)
     cross = e[..., 0] * en[..., 1] - e[..., 1] * en[..., 0]
-    area = 0.5 * (ring[..., 0] * torch.roll(ring[..., 1], -1, -1) - torch.roll(ring[..., 0], -1, -1) * ring[..., 1]).sum(-1)
+    area = 0.5 * (
+        ring[..., 0] * torch.roll(ring[..., 1], -1, -1) - torch.roll(ring[..., 0], -1, -1) * ring[..., 1]
+    ).sum(-1)
     same_sign = (cross > 0).all(-1) | (cross < 0).all(-1)
     return torch.isfinite(quad).all(-1).all(-1) & same_sign & (area.abs() > min_area)
 

@@ -1,0 +1,23 @@
+"""The paper's localization metrics (Recall@X m / deg, APE, AOE) and their accumulation."""
+
+from holo.metrics.localization import (
+    THRESHOLDS_DEG,
+    THRESHOLDS_M,
+    LocalizationMetrics,
+    PoseErrors,
+    format_table,
+    pose_errors,
+    recall,
+)
+from holo.metrics.segmentation import IoUAccumulator
+
+__all__ = [
+    "THRESHOLDS_DEG",
+    "THRESHOLDS_M",
+    "IoUAccumulator",
+    "LocalizationMetrics",
+    "PoseErrors",
+    "format_table",
+    "pose_errors",
+    "recall",
+]

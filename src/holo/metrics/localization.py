@@ -1,0 +1,131 @@
+"""Localization metrics of the paper: Recall@{1,2,5,10} m and deg, APE, AOE, plus lateral/longitudinal error.
+
+Recalls count errors strictly below the threshold and are reported in percent. Orientation errors are
+wrapped, so 179 deg vs -179 deg is a 2 deg error.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from holo.geometry.angles import angle_diff
+
+THRESHOLDS_M: tuple[float, ...] = (1.0, 2.0, 5.0, 10.0)
+THRESHOLDS_DEG: tuple[float, ...] = (1.0, 2.0, 5.0, 10.0)
+
+
+@dataclass(frozen=True)
+class PoseErrors:
+    """Per-sample errors of estimated world poses against ground truth (numpy, float64)."""
+
+    position_m: np.ndarray
+    orientation_deg: np.ndarray
+    lateral_m: np.ndarray
+    longitudinal_m: np.ndarray
+
+
+def pose_errors(pred: torch.Tensor | np.ndarray, gt: torch.Tensor | np.ndarray) -> PoseErrors:
+    """Errors of [B, 3] (x, y, yaw) predictions; lateral/longitudinal are along the true heading."""
+    pred = torch.as_tensor(pred, dtype=torch.float64).reshape(-1, 3)
+    gt = torch.as_tensor(gt, dtype=torch.float64).reshape(-1, 3)
+    d = pred[:, :2] - gt[:, :2]
+    c, s = torch.cos(gt[:, 2]), torch.sin(gt[:, 2])
+    longitudinal = d[:, 0] * c + d[:, 1] * s
+    lateral = -d[:, 0] * s + d[:, 1] * c
+    return PoseErrors(
+        position_m=torch.linalg.norm(d, dim=1).numpy(),
+        orientation_deg=torch.rad2deg(angle_diff(pred[:, 2], gt[:, 2]).abs()).numpy(),
+        lateral_m=lateral.abs().numpy(),
+        longitudinal_m=longitudinal.abs().numpy(),
+    )
+
+
+def recall(errors: np.ndarray, thresholds: tuple[float, ...]) -> dict[str, float]:
+    """Percentage of errors strictly below each threshold, keyed like the paper's columns ("1", "2", ...)."""
+    n = max(len(errors), 1)
+    return {f"{t:g}": 100.0 * float((errors < t).sum()) / n for t in thresholds}
+
+
+@dataclass
+class LocalizationMetrics:
+    """Accumulates per-sample errors over batches and processes; renders the paper's table."""
+
+    position_m: list[np.ndarray] = field(default_factory=list)
+    orientation_deg: list[np.ndarray] = field(default_factory=list)
+    lateral_m: list[np.ndarray] = field(default_factory=list)
+    longitudinal_m: list[np.ndarray] = field(default_factory=list)
+
+    def update(self, pred: torch.Tensor | np.ndarray, gt: torch.Tensor | np.ndarray) -> PoseErrors:
+        e = pose_errors(pred, gt)
+        self.position_m.append(e.position_m)
+        self.orientation_deg.append(e.orientation_deg)
+        self.lateral_m.append(e.lateral_m)
+        self.longitudinal_m.append(e.longitudinal_m)
+        return e
+
+    def merge(self, other: LocalizationMetrics) -> LocalizationMetrics:
+        """Add another accumulator's samples to this one (e.g. from another process)."""
+        for name in ("position_m", "orientation_deg", "lateral_m", "longitudinal_m"):
+            getattr(self, name).extend(getattr(other, name))
+        return self
+
+    def _cat(self, name: str) -> np.ndarray:
+        parts = getattr(self, name)
+        return np.concatenate(parts) if parts else np.zeros(0)
+
+    @property
+    def n(self) -> int:
+        return int(sum(len(p) for p in self.position_m))
+
+    def sync(self) -> LocalizationMetrics:
+        """Gather samples from all torch.distributed processes (no-op when not distributed)."""
+        if not (torch.distributed.is_available() and torch.distributed.is_initialized()):
+            return self
+        local = {k: self._cat(k) for k in ("position_m", "orientation_deg", "lateral_m", "longitudinal_m")}
+        gathered: list[dict[str, np.ndarray] | None] = [None] * torch.distributed.get_world_size()
+        torch.distributed.all_gather_object(gathered, local)
+        merged = LocalizationMetrics()
+        for part in gathered:
+            for k, v in part.items():
+                getattr(merged, k).append(v)
+        return merged
+
+    def compute(self) -> dict:
+        """Numbers in the paper's layout (percentages 0-100, metres, degrees)."""
+        pos, ori = self._cat("position_m"), self._cat("orientation_deg")
+        lat, lon = self._cat("lateral_m"), self._cat("longitudinal_m")
+        mean = lambda a: float(a.mean()) if len(a) else float("nan")  # noqa: E731
+        return {
+            "n": len(pos),
+            "position_recall": recall(pos, THRESHOLDS_M),
+            "orientation_recall": recall(ori, THRESHOLDS_DEG),
+            "ape_m": mean(pos),
+            "aoe_deg": mean(ori),
+            "median_position_m": float(np.median(pos)) if len(pos) else float("nan"),
+            "median_orientation_deg": float(np.median(ori)) if len(ori) else float("nan"),
+            "lateral_m": mean(lat),
+            "longitudinal_m": mean(lon),
+        }
+
+
+def format_table(rows: dict[str, dict], title: str | None = None) -> str:
+    """Render named results (``LocalizationMetrics.compute()`` dicts) as the paper's table, in text."""
+    head = (
+        f"{'Method':<24}"
+        + "".join(f"{f'R@{t:g}m':>8}" for t in THRESHOLDS_M)
+        + "".join(f"{f'R@{t:g}°':>8}" for t in THRESHOLDS_DEG)
+        + f"{'APE(m)':>9}{'AOE(°)':>9}{'n':>7}"
+    )
+    lines = ([title] if title else []) + [head, "-" * len(head)]
+    for name, r in rows.items():
+        pr, orr = r["position_recall"], r["orientation_recall"]
+        lines.append(
+            f"{name:<24}"
+            + "".join(f"{pr[f'{t:g}']:8.2f}" for t in THRESHOLDS_M)
+            + "".join(f"{orr[f'{t:g}']:8.2f}" for t in THRESHOLDS_DEG)
+            + f"{r['ape_m']:9.2f}{r['aoe_deg']:9.2f}{r['n']:7d}"
+        )
+    return "\n".join(lines)

@@ -1,0 +1,65 @@
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from holo.metrics import IoUAccumulator, LocalizationMetrics, format_table, pose_errors
+
+
+def test_known_errors_including_yaw_across_pi():
+    gt = torch.tensor([[0.0, 0.0, 0.0], [10.0, 10.0, math.pi / 2], [0.0, 0.0, math.radians(179.0)]])
+    pred = torch.tensor([[3.0, 4.0, 0.1], [11.0, 12.0, math.pi / 2], [0.0, 0.0, math.radians(-179.0)]])
+    e = pose_errors(pred, gt)
+    np.testing.assert_allclose(e.position_m, [5.0, math.sqrt(5.0), 0.0], atol=1e-6)
+    np.testing.assert_allclose(e.orientation_deg, [math.degrees(0.1), 0.0, 2.0], atol=1e-4)
+    # Heading east: x error is longitudinal. Heading north: x error is lateral.
+    np.testing.assert_allclose(e.longitudinal_m, [3.0, 2.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(e.lateral_m, [4.0, 1.0, 0.0], atol=1e-6)
+
+
+def test_recall_is_strictly_below_threshold_and_means():
+    m = LocalizationMetrics()
+    gt = torch.zeros(4, 3, dtype=torch.float64)
+    pred = torch.tensor(
+        [[1.0, 0, 0], [0.5, 0, 0], [4.9, 0, 0], [20.0, 0, math.radians(3.0)]], dtype=torch.float64
+    )
+    m.update(pred, gt)
+    r = m.compute()
+    assert r["n"] == 4
+    assert r["position_recall"] == {"1": 25.0, "2": 50.0, "5": 75.0, "10": 75.0}
+    assert r["orientation_recall"] == {"1": 75.0, "2": 75.0, "5": 100.0, "10": 100.0}
+    assert r["ape_m"] == pytest.approx((1 + 0.5 + 4.9 + 20) / 4)
+    assert r["aoe_deg"] == pytest.approx(0.75)
+
+
+def test_merge_equals_single_pass():
+    rng = np.random.default_rng(0)
+    pred, gt = rng.normal(size=(50, 3)) * 5, rng.normal(size=(50, 3)) * 5
+    whole = LocalizationMetrics()
+    whole.update(pred, gt)
+    a, b = LocalizationMetrics(), LocalizationMetrics()
+    a.update(pred[:20], gt[:20])
+    b.update(pred[20:], gt[20:])
+    assert a.merge(b).compute() == whole.compute()
+
+
+def test_table_layout():
+    m = LocalizationMetrics()
+    m.update(torch.zeros(2, 3), torch.zeros(2, 3))
+    text = format_table({"HOLO": m.compute()}, title="val")
+    assert text.splitlines()[0] == "val"
+    assert "R@1m" in text and "R@10°" in text and "APE(m)" in text
+    assert "100.00" in text.splitlines()[-1]
+
+
+def test_iou():
+    acc = IoUAccumulator(("road", "building"))
+    target = torch.zeros(1, 2, 4, 4)
+    target[0, 0, :2] = 1
+    prob = torch.zeros(1, 2, 4, 4)
+    prob[0, 0, :1] = 0.9
+    acc.update(prob, target)
+    iou = acc.compute()
+    assert iou["road"] == pytest.approx(50.0)
+    assert math.isnan(iou["building"])

@@ -39,7 +39,7 @@ def corner_noise_study(n: int, sigmas_px: tuple[float, ...], seed: int = 0) -> d
     rows = {}
     for sigma in sigmas_px:
         res = displacement_to_homography(
-            disp + sigma * torch.randn(disp.shape, generator=g, dtype=torch.float64), src
+            disp + sigma * torch.randn(disp.shape, generator=g, dtype=torch.float64), src, dtype=torch.float64
         )
         est = homography_to_pose(res.h.double(), prior.to(torch.float64), bev, tile_grid)
         m = LocalizationMetrics()

@@ -1,0 +1,62 @@
+"""Experiment configuration: OmegaConf YAML files with dotted ``key=value`` overrides.
+
+Configs are loaded in struct mode, so a misspelt key in an override is an error that suggests the
+nearest existing key instead of silently adding a new one.
+"""
+
+from __future__ import annotations
+
+import difflib
+from pathlib import Path
+
+import yaml
+from omegaconf import DictConfig, OmegaConf
+
+from holo.errors import InputError
+from holo.geometry import GridSpec
+
+
+def _all_keys(cfg: DictConfig, prefix: str = "") -> list[str]:
+    keys = []
+    for k, v in cfg.items():
+        full = f"{prefix}{k}"
+        keys.append(full)
+        if isinstance(v, DictConfig):
+            keys.extend(_all_keys(v, full + "."))
+    return keys
+
+
+def apply_overrides(cfg: DictConfig, overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
+    """Apply ``a.b=value`` overrides; unknown keys raise ``InputError`` naming the closest known key."""
+    known = _all_keys(cfg)
+    for item in overrides:
+        if "=" not in item:
+            raise InputError(f"override {item!r} is not of the form key=value")
+        key, value = item.split("=", 1)
+        key = key.strip()
+        if key not in known:
+            near = difflib.get_close_matches(key, known, n=1)
+            hint = f"; did you mean '{near[0]}'?" if near else ""
+            raise InputError(f"unknown config key '{key}'{hint}")
+        OmegaConf.update(cfg, key, yaml.safe_load(value) if value else None, merge=False)
+    return cfg
+
+
+def load_config(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
+    """Load a YAML config (with optional ``defaults: [base.yaml]`` list of files it extends)."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"config file {path} does not exist")
+    raw = OmegaConf.load(path)
+    bases = raw.pop("defaults", []) if isinstance(raw, DictConfig) else []
+    cfg = OmegaConf.merge(*[load_config(path.parent / b) for b in bases], raw) if bases else raw
+    OmegaConf.set_struct(cfg, True)
+    return apply_overrides(cfg, overrides)
+
+
+def grids(cfg: DictConfig) -> tuple[GridSpec, GridSpec]:
+    """The BEV grid and the map-tile grid of a config (``grid.bev`` / ``grid.map``)."""
+    b, m = cfg.grid.bev, cfg.grid.map
+    return GridSpec.from_extent(b.height_m, b.width_m, b.mpp), GridSpec.from_extent(
+        m.height_m, m.width_m, m.mpp
+    )

@@ -1,0 +1,111 @@
+"""Lightning DataModule: adapters, datasets and loaders built from a config's ``data`` section."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import lightning as L
+import torch
+from omegaconf import DictConfig
+from torch.utils.data import DataLoader
+
+from holo.config import grids
+from holo.data.augment import AugmentConfig
+from holo.data.dataset import LocalizationDataset, SampleConfig, collate
+from holo.data.frames import DatasetAdapter
+from holo.data.maps import MapProvider
+from holo.errors import InputError
+
+
+def build_adapter(data: DictConfig) -> DatasetAdapter:
+    """The dataset adapter named by ``data.dataset``."""
+    if data.dataset == "nuscenes":
+        from holo.data.nuscenes import NuScenesAdapter
+
+        return NuScenesAdapter(data.dataroot, version=data.version, osm_dir=data.get("osm_dir"))
+    raise InputError(f"unknown data.dataset {data.dataset!r}; known: nuscenes")
+
+
+def sample_config(data: DictConfig, seed: int = 0) -> SampleConfig:
+    aug = data.get("augment") or {}
+    return SampleConfig(
+        image_size=tuple(data.image_size),
+        noise_m=float(data.noise_m),
+        noise_deg=float(data.noise_deg),
+        train_cameras=int(data.get("train_cameras", 5)),
+        bev_target=str(data.bev_target),
+        augment=AugmentConfig(
+            resize_lim=tuple(aug.get("resize_lim", AugmentConfig.resize_lim)),
+            bot_pct_lim=tuple(aug.get("bot_pct_lim", AugmentConfig.bot_pct_lim)),
+            rot_lim_deg=tuple(aug.get("rot_lim_deg", AugmentConfig.rot_lim_deg)),
+            flip=bool(aug.get("flip", AugmentConfig.flip)),
+        ),
+        seed=seed,
+        on_error=str(data.get("on_error", "raise")),
+    )
+
+
+def build_dataset(
+    cfg: DictConfig,
+    split: str,
+    train: bool,
+    adapter: DatasetAdapter | None = None,
+    maps: MapProvider | None = None,
+) -> LocalizationDataset:
+    """A split's dataset from a full config (sections ``grid`` and ``data``)."""
+    adapter = adapter or build_adapter(cfg.data)
+    bev, map_grid = grids(cfg)
+    maps = maps or MapProvider(
+        adapter,
+        Path(cfg.data.get("cache_dir") or Path(cfg.data.dataroot) / "holo" / "cache"),
+        road_width_m=float(cfg.data.get("road_width_m", 5.0)),
+    )
+    return LocalizationDataset(
+        adapter, split, sample_config(cfg.data, int(cfg.get("seed", 0))), bev, map_grid, maps, train
+    )
+
+
+class HoloDataModule(L.LightningDataModule):
+    """Train and validation loaders of a config (``data.train_split`` / ``data.val_split``)."""
+
+    def __init__(self, cfg: DictConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.train_set: LocalizationDataset | None = None
+        self.val_set: LocalizationDataset | None = None
+
+    def setup(self, stage: str | None = None) -> None:
+        data = self.cfg.data
+        adapter = build_adapter(data)
+        maps = None
+        if stage in (None, "fit") and self.train_set is None:
+            self.train_set = build_dataset(self.cfg, data.get("train_split", "train"), True, adapter)
+            maps = self.train_set.maps
+        if self.val_set is None:
+            self.val_set = build_dataset(self.cfg, data.get("val_split", "val"), False, adapter, maps)
+
+    def _loader(self, ds: LocalizationDataset, shuffle: bool, epoch: int = 0) -> DataLoader:
+        t = self.cfg.train
+        workers = int(t.get("num_workers", 0))
+        return DataLoader(
+            ds,
+            batch_size=int(t.batch_size),
+            shuffle=shuffle,
+            num_workers=workers,
+            collate_fn=collate,
+            pin_memory=torch.cuda.is_available(),
+            drop_last=shuffle,
+            persistent_workers=False,
+            # The shuffling order is a function of (seed, epoch) so that a resumed run replays it.
+            generator=torch.Generator().manual_seed(int(self.cfg.get("seed", 0)) * 100_003 + epoch)
+            if shuffle
+            else None,
+        )
+
+    def train_dataloader(self) -> DataLoader:
+        epoch = self.trainer.current_epoch if self.trainer else 0
+        self.train_set.set_epoch(epoch)
+        return self._loader(self.train_set, shuffle=True, epoch=epoch)
+
+    def val_dataloader(self) -> DataLoader:
+        return self._loader(self.val_set, shuffle=False)

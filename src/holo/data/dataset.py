@@ -1,0 +1,181 @@
+"""The training sample of HOLO, built from any ``DatasetAdapter`` (see docs/data.md for the contract)."""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+import torch
+from PIL import Image
+from torch.utils.data import Dataset
+
+from holo.data.augment import AugmentConfig, post_transform, sample_transform, warp_image
+from holo.data.frames import DatasetAdapter, Frame
+from holo.data.maps import MapProvider
+from holo.data.priors import sample_prior, token_rng
+from holo.errors import InputError
+from holo.geometry import SE2, GridSpec, homography_to_corners, relative_pose_to_homography
+
+log = logging.getLogger(__name__)
+
+IMAGENET_MEAN = np.array([0.485, 0.456, 0.406], dtype=np.float32)
+IMAGENET_STD = np.array([0.229, 0.224, 0.225], dtype=np.float32)
+
+
+@dataclass(frozen=True)
+class SampleConfig:
+    """How samples are built: sizes, noise, cameras, augmentation, targets.
+
+    All randomness comes from generators seeded by (seed, epoch, index) in training and by the sample
+    token in evaluation, so results do not depend on the number of loader workers.
+    """
+
+    image_size: tuple[int, int] = (128, 352)
+    noise_m: float = 30.0
+    noise_deg: float = 30.0
+    train_cameras: int = 5
+    bev_target: str = "hd_drivable"  # or "osm_road"
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+    seed: int = 0
+    on_error: str = "raise"  # or "skip"
+
+    def __post_init__(self) -> None:
+        if self.bev_target not in ("hd_drivable", "osm_road"):
+            raise InputError(f"data.bev_target must be 'hd_drivable' or 'osm_road', got {self.bev_target!r}")
+        if self.on_error not in ("raise", "skip"):
+            raise InputError(f"data.on_error must be 'raise' or 'skip', got {self.on_error!r}")
+        if min(self.image_size) <= 0:
+            raise InputError(f"data.image_size must be positive, got {self.image_size}")
+
+
+def load_image(path, target_scale: float) -> tuple[np.ndarray, float]:
+    """Decode an image as RGB, at half resolution when the network needs less than half.
+
+    Returns the image and the factor from original to decoded pixels.
+    """
+    reduced = target_scale <= 0.5
+    img = cv2.imread(str(path), cv2.IMREAD_REDUCED_COLOR_2 if reduced else cv2.IMREAD_COLOR)
+    if img is None:
+        raise InputError(f"cannot read image {path} (missing or corrupt)")
+    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB), (0.5 if reduced else 1.0)
+
+
+class LocalizationDataset(Dataset):
+    """Keyframes of one split -> dicts of tensors (images, calibration, map tile, poses, targets)."""
+
+    def __init__(
+        self,
+        adapter: DatasetAdapter,
+        split: str,
+        cfg: SampleConfig,
+        bev_grid: GridSpec,
+        map_grid: GridSpec,
+        maps: MapProvider,
+        train: bool,
+    ) -> None:
+        self.adapter, self.split, self.cfg, self.train = adapter, split, cfg, train
+        self.bev_grid, self.map_grid, self.maps = bev_grid, map_grid, maps
+        self.frames: list[Frame] = adapter.frames(split)
+        if not self.frames:
+            raise InputError(f"split '{split}' has no keyframes")
+        self.epoch = 0
+        self.skipped: list[str] = []
+
+    def set_epoch(self, epoch: int) -> None:
+        """Training randomness depends on (seed, epoch, index): a resumed run sees the same samples."""
+        self.epoch = epoch
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    def _rng(self, index: int) -> tuple[np.random.Generator, np.random.Generator | None]:
+        """(prior noise rng, augmentation rng or None)."""
+        frame = self.frames[index]
+        if self.train:
+            rng = np.random.default_rng((self.cfg.seed, self.epoch, index))
+            return rng, rng
+        return token_rng(frame.token, self.cfg.seed), None
+
+    def __getitem__(self, index: int) -> dict | None:
+        try:
+            return self._build(index)
+        except InputError as exc:
+            if self.cfg.on_error == "raise":
+                raise InputError(f"sample {index} ({self.frames[index].token}): {exc}") from exc
+            log.warning("skipping sample %d (%s): %s", index, self.frames[index].token, exc)
+            self.skipped.append(self.frames[index].token)
+            return None
+
+    def _build(self, index: int) -> dict:
+        frame = self.frames[index]
+        noise_rng, aug_rng = self._rng(index)
+        cams = list(frame.cameras)
+        if aug_rng is not None and self.cfg.train_cameras < len(cams):
+            keep = np.sort(aug_rng.choice(len(cams), self.cfg.train_cameras, replace=False))
+            cams = [cams[i] for i in keep]
+        out_hw = tuple(self.cfg.image_size)
+        images, post_rots, post_trans = [], [], []
+        for cam in cams:
+            h, w = _image_hw(cam.image_path)
+            affine = sample_transform((h, w), out_hw, self.cfg.augment, aug_rng)
+            img, factor = load_image(cam.image_path, float(np.abs(affine[:, :2]).max()))
+            decoded = affine.copy()
+            decoded[:, :2] /= factor  # the same map, from decoded-image pixels
+            img = warp_image(img, decoded, out_hw)
+            images.append(
+                ((img.astype(np.float32) / 255.0 - IMAGENET_MEAN) / IMAGENET_STD).transpose(2, 0, 1)
+            )
+            r, t = post_transform(affine)
+            post_rots.append(r)
+            post_trans.append(t)
+
+        gt = frame.ego_pose
+        prior = sample_prior(gt, self.cfg.noise_m, self.cfg.noise_deg, noise_rng)
+        rel = SE2(torch.tensor(gt, dtype=torch.float64)).relative_to(
+            SE2(torch.tensor(prior, dtype=torch.float64))
+        )
+        h_gt = relative_pose_to_homography(rel, self.bev_grid, self.map_grid)
+        tiles = self.maps.sample_tiles(
+            frame.location, prior, gt, self.bev_grid, self.map_grid, self.cfg.bev_target
+        )
+        f32 = lambda a: torch.as_tensor(np.asarray(a), dtype=torch.float32)  # noqa: E731
+        return {
+            "images": torch.from_numpy(np.stack(images)),
+            "intrinsics": f32([c.intrinsics for c in cams]),
+            "sensor2ego_rot": f32([c.sensor2ego_rot for c in cams]),
+            "sensor2ego_trans": f32([c.sensor2ego_trans for c in cams]),
+            "post_rot": f32(post_rots),
+            "post_trans": f32(post_trans),
+            "map": f32(tiles.map_input),
+            "map_target": f32(tiles.map_target),
+            "bev_target": f32(tiles.bev_target),
+            "pose_gt": torch.tensor(gt, dtype=torch.float64),
+            "pose_prior": torch.tensor(prior, dtype=torch.float64),
+            "pose_gt_tile": rel.data.float(),
+            "H_gt": h_gt.float(),
+            "corners_gt": homography_to_corners(h_gt, self.bev_grid.corners_px(torch.float64)).float(),
+            "index": index,
+            "token": frame.token,
+            "location": frame.location,
+        }
+
+
+def _image_hw(path) -> tuple[int, int]:
+    """Image size from the file header, without decoding it."""
+    try:
+        with Image.open(path) as im:
+            return im.height, im.width
+    except (OSError, ValueError) as exc:
+        raise InputError(f"cannot read image {path} (missing or corrupt): {exc}") from exc
+
+
+def collate(batch: list[dict | None]) -> dict:
+    """Stack samples, dropping skipped ones (``None``) and counting them in ``batch['n_skipped']``."""
+    kept = [b for b in batch if b is not None]
+    if not kept:
+        return {"n_skipped": len(batch)}
+    out = torch.utils.data.default_collate(kept)
+    out["n_skipped"] = len(batch) - len(kept)
+    return out

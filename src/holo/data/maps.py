@@ -1,0 +1,137 @@
+"""Map tiles for training samples, cut from city-scale rasters cached on disk per location.
+
+Per location four rasters are built once (``holo.osm.CityRaster``) and reused by every sample:
+
+- ``input``: the network's map input, OSM roads as 1 px lines and filled buildings, at the map mpp;
+- ``map_target``: map segmentation target, roads ``road_width_m`` wide (5 m, facts.md) + buildings;
+- ``bev_osm``: the same at the BEV mpp, for BEV targets (roads for ``osm_road``, buildings always);
+- ``bev_hd``: the HD-map drivable area at the BEV mpp (``hd_drivable``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import shapely
+
+from holo.data.frames import DatasetAdapter, LocationMaps
+from holo.errors import InputError
+from holo.geometry import GridSpec
+from holo.osm import Building, OSMMap, OSMStats, read_osm, resolve_origin
+from holo.osm.raster import CityRaster, OutsideMapWarning
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class SampleTiles:
+    map_input: np.ndarray  # [2, Hm, Wm] at the prior
+    map_target: np.ndarray  # [2, Hm, Wm] at the prior
+    bev_target: np.ndarray  # [2, Hb, Wb] at the ground truth
+
+
+def polygons_as_map(polygons: list[shapely.Polygon], like: OSMMap) -> OSMMap:
+    """Wrap arbitrary polygons (e.g. HD drivable area) as the 'building' layer of a map, to rasterize them."""
+    b = shapely.total_bounds(polygons) if polygons else None
+    return OSMMap(
+        roads=[],
+        buildings=[Building(osm_id=i, polygon=p) for i, p in enumerate(polygons)],
+        stats=OSMStats(),
+        alignment=like.alignment,
+        bounds=tuple(float(v) for v in b) if b is not None else None,
+        source=f"{like.source} (HD drivable)",
+    )
+
+
+class MapProvider:
+    """Builds (or loads from ``cache_dir``) the rasters of each location and cuts sample tiles."""
+
+    def __init__(self, adapter: DatasetAdapter, cache_dir: Path, road_width_m: float = 5.0) -> None:
+        self.adapter = adapter
+        self.cache_dir = Path(cache_dir)
+        self.road_width_m = road_width_m
+        self._rasters: dict[tuple, CityRaster] = {}
+        self._maps: dict[str, tuple[LocationMaps, OSMMap]] = {}
+
+    def _location(self, location: str) -> tuple[LocationMaps, OSMMap]:
+        if location not in self._maps:
+            lm = self.adapter.location_maps(location)
+            osm = read_osm(lm.osm_path, resolve_origin(lm.origin, lm.offset_m), progress=False)
+            if not osm.roads and not osm.buildings:
+                raise InputError(f"location '{location}': {lm.osm_path} has no roads or buildings")
+            self._maps[location] = (lm, osm)
+        return self._maps[location]
+
+    def raster(self, location: str, kind: str, mpp: float) -> CityRaster:
+        key = (location, kind, mpp)
+        if key in self._rasters:
+            return self._rasters[key]
+        lm, osm = self._location(location)
+        width = None if kind == "input" else self.road_width_m
+        stamp = lm.osm_path.stat()
+        digest = hashlib.sha1(
+            f"{lm.osm_path.resolve()}|{stamp.st_size}|{stamp.st_mtime_ns}|{lm.origin}|{lm.offset_m}|{kind}|{mpp}|{width}|"
+            f"{len(lm.hd_drivable)}".encode()
+        ).hexdigest()[:12]
+        path = self.cache_dir / f"{location}-{kind}-{mpp:g}-{digest}.npz"
+        if path.is_file():
+            raster = CityRaster.load(path)
+        else:
+            log.info("building %s raster of %s at %g m/px -> %s", kind, location, mpp, path)
+            if kind == "bev_hd":
+                if not lm.hd_drivable:
+                    raise InputError(
+                        f"location '{location}' has no HD drivable area; use data.bev_target=osm_road"
+                    )
+                source, classes = polygons_as_map(lm.hd_drivable, osm), ("building",)
+            else:
+                source, classes = osm, ("road", "building")
+            # Targets need no sub-pixel edges; only the 1 px line map input is oversampled.
+            raster = CityRaster.build(
+                source, mpp, road_width_m=width, classes=classes, oversample=2 if kind == "input" else 1
+            )
+            self.cache_dir.mkdir(parents=True, exist_ok=True)
+            raster.save(path)
+        self._rasters[key] = raster
+        return raster
+
+    def prepare(self, locations: set[str], bev_grid: GridSpec, map_grid: GridSpec, bev_target: str) -> None:
+        """Build every raster up front (in the main process, before loader workers fork)."""
+        for loc in sorted(locations):
+            for kind, mpp in self._kinds(bev_grid, map_grid, bev_target):
+                self.raster(loc, kind, mpp)
+
+    @staticmethod
+    def _kinds(bev_grid: GridSpec, map_grid: GridSpec, bev_target: str) -> list[tuple[str, float]]:
+        kinds = [("input", map_grid.mpp), ("map_target", map_grid.mpp), ("bev_osm", bev_grid.mpp)]
+        return kinds + ([("bev_hd", bev_grid.mpp)] if bev_target == "hd_drivable" else [])
+
+    def sample_tiles(
+        self,
+        location: str,
+        prior: tuple[float, float, float],
+        gt: tuple[float, float, float],
+        bev_grid: GridSpec,
+        map_grid: GridSpec,
+        bev_target: str,
+    ) -> SampleTiles:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", OutsideMapWarning)
+            try:
+                map_input = self.raster(location, "input", map_grid.mpp).tile(*prior, map_grid)
+            except OutsideMapWarning as exc:
+                raise InputError(
+                    f"prior {tuple(round(v, 1) for v in prior)} has no OSM coverage in '{location}'"
+                ) from exc
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", OutsideMapWarning)
+            map_target = self.raster(location, "map_target", map_grid.mpp).tile(*prior, map_grid)
+            bev = self.raster(location, "bev_osm", bev_grid.mpp).tile(*gt, bev_grid)
+            if bev_target == "hd_drivable":
+                bev = np.stack([self.raster(location, "bev_hd", bev_grid.mpp).tile(*gt, bev_grid)[0], bev[1]])
+        return SampleTiles(map_input, map_target, bev)

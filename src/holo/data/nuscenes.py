@@ -1,0 +1,162 @@
+"""nuScenes adapter (official devkit): real nuScenes and holo's synthetic nuScenes-format datasets.
+
+Real nuScenes uses the official scene splits (``create_splits_scenes``: train 700 / val 150, or the
+mini splits for v1.0-mini) and OSM extracts supplied by the user (``osm_dir/<location>.osm[.pbf|.bz2]``),
+aligned with the built-in city origins and drift. A synthetic dataset written by ``holo synth`` carries
+its own split file, SD map and origin in ``DATAROOT/holo/``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+from pyquaternion import Quaternion
+
+from holo.data.frames import CameraFrame, Frame, LocationMaps
+from holo.errors import InputError
+
+CAMERAS = ("CAM_FRONT_LEFT", "CAM_FRONT", "CAM_FRONT_RIGHT", "CAM_BACK_LEFT", "CAM_BACK", "CAM_BACK_RIGHT")
+OSM_SUFFIXES = (".osm.pbf", ".osm", ".osm.bz2")
+
+
+def quaternion_yaw(q_wxyz) -> float:
+    """Yaw of a [w, x, y, z] rotation: the heading of its x axis, CCW from east."""
+    r = Quaternion(q_wxyz).rotation_matrix
+    return math.atan2(r[1, 0], r[0, 0])
+
+
+class NuScenesAdapter:
+    """Keyframes and maps of a nuScenes dataroot through ``nuscenes.nuscenes.NuScenes``."""
+
+    def __init__(
+        self,
+        dataroot: str | Path,
+        version: str = "v1.0-trainval",
+        osm_dir: str | Path | None = None,
+        cameras: tuple[str, ...] = CAMERAS,
+    ) -> None:
+        self.dataroot = Path(dataroot)
+        self.version = version
+        self.osm_dir = Path(osm_dir) if osm_dir else None
+        self.cameras = tuple(cameras)
+        if not (self.dataroot / version).is_dir():
+            raise InputError(
+                f"{self.dataroot}: no nuScenes tables for version '{version}' (expected {self.dataroot / version}/)"
+            )
+        meta = self.dataroot / "holo" / "meta.json"
+        self.holo_meta = json.loads(meta.read_text()) if meta.is_file() else None
+
+    @cached_property
+    def nusc(self):
+        from nuscenes.nuscenes import NuScenes
+
+        return NuScenes(version=self.version, dataroot=str(self.dataroot), verbose=False)
+
+    @property
+    def is_synthetic(self) -> bool:
+        return self.holo_meta is not None
+
+    def split_scenes(self, split: str) -> list[str]:
+        """Scene names of a split: holo's split file for synthetic data, else the official splits."""
+        if self.is_synthetic:
+            splits = json.loads((self.dataroot / "holo" / "splits.json").read_text())
+        else:
+            from nuscenes.utils.splits import create_splits_scenes
+
+            splits = create_splits_scenes()
+            if "mini" in self.version:
+                splits = {**splits, "train": splits["mini_train"], "val": splits["mini_val"]}
+        if split not in splits:
+            raise InputError(
+                f"unknown split '{split}' for {self.dataroot} ({self.version}); known: {', '.join(sorted(splits))}"
+            )
+        return list(splits[split])
+
+    def frames(self, split: str) -> list[Frame]:
+        wanted = set(self.split_scenes(split))
+        nusc = self.nusc
+        out: list[Frame] = []
+        for scene in nusc.scene:
+            if scene["name"] not in wanted:
+                continue
+            location = nusc.get("log", scene["log_token"])["location"]
+            token = scene["first_sample_token"]
+            while token:
+                sample = nusc.get("sample", token)
+                out.append(self._frame(sample, scene["name"], location))
+                token = sample["next"]
+        return out
+
+    def _frame(self, sample: dict, scene: str, location: str) -> Frame:
+        nusc = self.nusc
+        cams = []
+        ego = None
+        for name in self.cameras:
+            if name not in sample["data"]:
+                raise InputError(f"sample {sample['token']} of scene {scene} has no {name} image")
+            sd = nusc.get("sample_data", sample["data"][name])
+            cs = nusc.get("calibrated_sensor", sd["calibrated_sensor_token"])
+            if ego is None:
+                # All cameras of a keyframe share the ego pose of the front camera's timestamp (as LSS does).
+                ep = nusc.get("ego_pose", sd["ego_pose_token"])
+                ego = (
+                    float(ep["translation"][0]),
+                    float(ep["translation"][1]),
+                    quaternion_yaw(ep["rotation"]),
+                )
+            cams.append(
+                CameraFrame(
+                    name=name,
+                    image_path=self.dataroot / sd["filename"],
+                    intrinsics=np.asarray(cs["camera_intrinsic"], dtype=np.float64),
+                    sensor2ego_rot=Quaternion(cs["rotation"]).rotation_matrix,
+                    sensor2ego_trans=np.asarray(cs["translation"], dtype=np.float64),
+                )
+            )
+        return Frame(token=sample["token"], scene=scene, location=location, cameras=tuple(cams), ego_pose=ego)
+
+    def location_maps(self, location: str, with_hd: bool = True) -> LocationMaps:
+        if self.is_synthetic:
+            locs = self.holo_meta.get("locations", {})
+            if location not in locs:
+                raise InputError(f"{self.dataroot}/holo/meta.json has no location '{location}'")
+            entry = locs[location]
+            lat, lon = entry["origin"][:2]
+            maps = LocationMaps(osm_path=self.dataroot / entry["sdmap"], origin=f"{lat!r},{lon!r}")
+        else:
+            maps = LocationMaps(osm_path=self._find_osm(location), origin=location)
+        if not maps.osm_path.is_file():
+            raise InputError(f"location '{location}' has no OSM coverage: {maps.osm_path} does not exist")
+        if with_hd:
+            maps.hd_drivable = self._hd_drivable(location)
+        return maps
+
+    def _find_osm(self, location: str) -> Path:
+        if self.osm_dir is None:
+            raise InputError(
+                "real nuScenes needs data.osm_dir: a folder with <location>.osm.pbf (or .osm, .osm.bz2)"
+            )
+        for suffix in OSM_SUFFIXES:
+            p = self.osm_dir / f"{location}{suffix}"
+            if p.is_file():
+                return p
+        return self.osm_dir / f"{location}.osm.pbf"
+
+    def _hd_drivable(self, location: str) -> list:
+        """Drivable-area polygons of the HD map expansion, in the map (= ENU) frame."""
+        if not (self.dataroot / "maps" / "expansion" / f"{location}.json").is_file():
+            return []
+        from nuscenes.map_expansion.map_api import NuScenesMap
+
+        nmap = NuScenesMap(dataroot=str(self.dataroot), map_name=location)
+        polys = []
+        for rec in nmap.drivable_area:
+            for ptoken in rec["polygon_tokens"]:
+                poly = nmap.extract_polygon(ptoken)
+                if poly.is_valid and not poly.is_empty:
+                    polys.append(poly)
+        return polys

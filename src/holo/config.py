@@ -26,6 +26,14 @@ def _all_keys(cfg: DictConfig, prefix: str = "") -> list[str]:
     return keys
 
 
+def _parse_value(text: str):
+    """YAML value of an override; numbers like ``1e-3`` (not floats in YAML 1.1) are floats too."""
+    try:
+        return float(text) if any(c in text for c in ".eE") and not text.isalpha() else int(text)
+    except ValueError:
+        return yaml.safe_load(text) if text else None
+
+
 def apply_overrides(cfg: DictConfig, overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
     """Apply ``a.b=value`` overrides; unknown keys raise ``InputError`` naming the closest known key."""
     known = _all_keys(cfg)
@@ -38,7 +46,7 @@ def apply_overrides(cfg: DictConfig, overrides: list[str] | tuple[str, ...] = ()
             near = difflib.get_close_matches(key, known, n=1)
             hint = f"; did you mean '{near[0]}'?" if near else ""
             raise InputError(f"unknown config key '{key}'{hint}")
-        OmegaConf.update(cfg, key, yaml.safe_load(value) if value else None, merge=False)
+        OmegaConf.update(cfg, key, _parse_value(value), merge=False)
     return cfg
 
 

@@ -1,0 +1,72 @@
+"""Shared drawing helpers: map tiles as colour images, pose arrows in grid pixels, atomic PNG saving."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+import torch
+
+from holo.geometry import GridSpec
+
+IMAGENET_MEAN = np.array([0.485, 0.456, 0.406])
+IMAGENET_STD = np.array([0.229, 0.224, 0.225])
+ROAD_RGB = np.array([0.55, 0.55, 0.55])
+BUILDING_RGB = np.array([0.85, 0.45, 0.3])
+
+
+def denormalize(image: torch.Tensor) -> np.ndarray:
+    """[3, H, W] ImageNet-normalised tensor -> [H, W, 3] RGB in [0, 1]."""
+    img = image.detach().cpu().numpy().transpose(1, 2, 0) * IMAGENET_STD + IMAGENET_MEAN
+    return np.clip(img, 0.0, 1.0)
+
+
+def layers_rgb(layers: np.ndarray | torch.Tensor) -> np.ndarray:
+    """[2, H, W] (road, building) masks or probabilities -> [H, W, 3] picture on white."""
+    m = np.asarray(layers.detach().cpu() if isinstance(layers, torch.Tensor) else layers, dtype=np.float64)
+    rgb = np.ones((*m.shape[1:], 3))
+    for channel, colour in ((1, BUILDING_RGB), (0, ROAD_RGB)):
+        a = np.clip(m[channel], 0, 1)[..., None]
+        rgb = rgb * (1 - a) + colour * a
+    return rgb
+
+
+def pose_arrow(
+    ax, grid: GridSpec, pose_tile, colour: str, length_m: float = 8.0, label: str | None = None
+) -> None:
+    """Draw a pose (forward, left, yaw in the grid's frame) as an arrow in grid pixels."""
+    f, l, yaw = (float(v) for v in pose_tile)
+    u, v = grid.metric_to_pixel(torch.tensor([f, l], dtype=torch.float64)).tolist()
+    du, dv = -np.sin(yaw) * length_m / grid.mpp, -np.cos(yaw) * length_m / grid.mpp
+    ax.arrow(
+        u,
+        v,
+        du,
+        dv,
+        color=colour,
+        width=0.6 / grid.mpp,
+        head_width=2.5 / grid.mpp,
+        length_includes_head=True,
+        label=label,
+    )
+
+
+def save_figure(fig, path: str | Path, dpi: int = 110) -> Path:
+    """Save a figure as PNG atomically (temp file in the same folder, then rename) and close it."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".png")
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=dpi, bbox_inches="tight", format="png")
+        os.replace(tmp, path)
+    finally:
+        Path(tmp).unlink(missing_ok=True)
+        plt.close(fig)
+    return path

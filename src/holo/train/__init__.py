@@ -1,0 +1,1 @@
+"""Training and evaluation: the Lightning module, trainer set-up, evaluation with the paper's tables."""

@@ -1,0 +1,133 @@
+"""The Lightning module of HOLO: the paper's recipe (AdamW + OneCycle), losses, validation metrics."""
+
+from __future__ import annotations
+
+import math
+
+import lightning as L
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from holo.errors import HoloError
+from holo.geometry import SE2
+from holo.metrics import IoUAccumulator, LocalizationMetrics
+from holo.models import build_loss, build_model
+
+
+class NonFiniteLossError(HoloError):
+    """The loss became NaN or infinite; names the step and the samples of the batch."""
+
+
+def world_poses(prior: torch.Tensor, pose_tile: torch.Tensor) -> torch.Tensor:
+    """[B, 3] tile-frame estimates -> [B, 3] world poses, in float64."""
+    return SE2(prior.double()).compose(SE2(pose_tile.double())).data
+
+
+class EvalAccumulator:
+    """Per-iteration localization metrics and segmentation IoU over an evaluation."""
+
+    def __init__(self) -> None:
+        self.per_iteration: list[LocalizationMetrics] = []
+        self.bev_iou = IoUAccumulator(("road", "building"))
+        self.map_iou = IoUAccumulator(("road", "building"))
+
+    def update(self, out: dict, batch: dict) -> None:
+        if not self.per_iteration:
+            self.per_iteration = [LocalizationMetrics() for _ in out["pose_tile"]]
+        for acc, pose in zip(self.per_iteration, out["pose_tile"], strict=True):
+            acc.update(world_poses(batch["pose_prior"], pose.detach()), batch["pose_gt"])
+        self.bev_iou.update(torch.sigmoid(out["bev_logits"].float()), batch["bev_target"])
+        self.map_iou.update(torch.sigmoid(out["map_logits"].float()), batch["map_target"])
+
+    def merged(self) -> EvalAccumulator:
+        """Samples and counts of all processes (torch.distributed), or this one alone."""
+        if not (torch.distributed.is_available() and torch.distributed.is_initialized()):
+            return self
+        m = EvalAccumulator()
+        m.per_iteration = [acc.sync() for acc in self.per_iteration]
+        for mine, theirs in ((self.bev_iou, m.bev_iou), (self.map_iou, m.map_iou)):
+            counts = torch.tensor([mine.intersection, mine.union], dtype=torch.float64)
+            torch.distributed.all_reduce(counts)
+            theirs.intersection, theirs.union = counts[0].long().numpy(), counts[1].long().numpy()
+        return m
+
+    def report(self) -> dict:
+        """The evaluation JSON: final-iteration metrics, per-iteration metrics, IoU (percent)."""
+        per_it = [acc.compute() for acc in self.per_iteration]
+        final = dict(per_it[-1]) if per_it else {"n": 0}
+        bev, mp = self.bev_iou.compute(), self.map_iou.compute()
+        final["per_iteration"] = per_it
+        final["iou"] = {
+            "bev_road": bev["road"],
+            "bev_building": bev["building"],
+            "map_road": mp["road"],
+            "map_building": mp["building"],
+        }
+        return final
+
+
+class HoloModule(L.LightningModule):
+    """Trains and validates a HOLO model from a full config (grid, data, model, loss, train)."""
+
+    def __init__(self, cfg: DictConfig | dict) -> None:
+        super().__init__()
+        cfg = cfg if isinstance(cfg, DictConfig) else OmegaConf.create(cfg)
+        self.save_hyperparameters({"cfg": OmegaConf.to_container(cfg, resolve=True)})
+        self.cfg = cfg
+        self.model = build_model(cfg)
+        self.loss = build_loss(cfg)
+        self.val_acc = EvalAccumulator()
+
+    def forward(self, batch: dict) -> dict:
+        return self.model(batch)
+
+    def training_step(self, batch: dict, batch_idx: int):
+        if "pose_gt" not in batch:  # every sample of the batch was skipped
+            return None
+        out = self.model(batch)
+        total, terms = self.loss(out, batch)
+        if not torch.isfinite(total):
+            raise NonFiniteLossError(
+                f"non-finite loss {float(total)} at global step {self.global_step} (batch {batch_idx}, samples "
+                f"{list(batch.get('token', []))}); terms: { {k: float(v) for k, v in terms.items()} }"
+            )
+        bs = batch["pose_gt"].shape[0]
+        self.log_dict({f"train/{k}": v for k, v in terms.items()}, batch_size=bs)
+        self.log("train/loss", total, prog_bar=True, batch_size=bs)
+        if batch.get("n_skipped", 0):
+            self.log("train/skipped", float(batch["n_skipped"]), reduce_fx="sum", batch_size=bs)
+        return total
+
+    def validation_step(self, batch: dict, batch_idx: int) -> None:
+        if "pose_gt" not in batch:
+            return
+        out = self.model(batch)
+        total, _ = self.loss(out, batch)
+        self.log("val/loss", total, batch_size=batch["pose_gt"].shape[0], sync_dist=True)
+        self.val_acc.update(out, batch)
+
+    def on_validation_epoch_end(self) -> None:
+        if not self.val_acc.per_iteration:
+            return
+        rep = self.val_acc.merged().report()
+        self.val_acc = EvalAccumulator()
+        flat = {f"val/R@{k}m": v for k, v in rep["position_recall"].items()}
+        flat |= {f"val/R@{k}deg": v for k, v in rep["orientation_recall"].items()}
+        flat |= {"val/ape_m": rep["ape_m"], "val/aoe_deg": rep["aoe_deg"]}
+        flat |= {f"val/iou_{k}": v for k, v in rep["iou"].items() if not math.isnan(v)}
+        # Already merged across processes: log the same value everywhere, no further reduction.
+        self.log_dict(flat, rank_zero_only=False, sync_dist=False)
+
+    def configure_optimizers(self):
+        t = self.cfg.train
+        opt = torch.optim.AdamW(self.parameters(), lr=float(t.lr), weight_decay=float(t.weight_decay))
+        if t.get("scheduler", "onecycle") != "onecycle":
+            return opt
+        sched = torch.optim.lr_scheduler.OneCycleLR(
+            opt,
+            max_lr=float(t.lr),
+            total_steps=int(t.steps),
+            pct_start=float(t.get("pct_start", 0.05)),
+            anneal_strategy=str(t.get("anneal_strategy", "linear")),
+        )
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}

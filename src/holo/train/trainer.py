@@ -1,0 +1,84 @@
+"""Trainer set-up (Lightning): checkpoints every N steps + ``last`` (atomic), TensorBoard + CSV logs,
+progress bar, validation every K steps, DDP across devices and nodes, mixed precision, resume."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import lightning as L
+from lightning.pytorch.callbacks import LearningRateMonitor, ModelCheckpoint, TQDMProgressBar
+from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
+from lightning.pytorch.plugins.io import TorchCheckpointIO
+from omegaconf import DictConfig
+
+from holo.data.datamodule import HoloDataModule
+from holo.train.module import HoloModule
+
+
+class AtomicCheckpointIO(TorchCheckpointIO):
+    """Writes a checkpoint to a temporary name in the same folder, then renames it into place."""
+
+    def save_checkpoint(self, checkpoint, path, storage_options=None) -> None:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.tmp")
+        super().save_checkpoint(checkpoint, tmp, storage_options)
+        os.replace(tmp, path)
+
+
+def build_trainer(cfg: DictConfig, run_dir: Path) -> L.Trainer:
+    t = cfg.train
+    devices = t.get("devices", 1)
+    num_nodes = int(t.get("num_nodes", 1))
+    multi = num_nodes > 1 or (devices not in (1, "1", "auto") and devices != [0])
+    ckpt = ModelCheckpoint(
+        dirpath=run_dir / "checkpoints",
+        filename="step{step:07d}",
+        auto_insert_metric_name=False,
+        every_n_train_steps=int(t.get("ckpt_every", 1000)),
+        save_top_k=-1,
+        save_last=True,
+    )
+    return L.Trainer(
+        default_root_dir=run_dir,
+        max_steps=int(t.steps),
+        accelerator=t.get("accelerator", "auto"),
+        devices=devices,
+        num_nodes=num_nodes,
+        strategy=t.get("strategy", "ddp" if multi else "auto"),
+        precision=t.get("precision", "32-true"),
+        gradient_clip_val=float(t.get("grad_clip", 1.0)),
+        accumulate_grad_batches=int(t.get("accumulate", 1)),
+        val_check_interval=int(t.get("val_every", 1000)),
+        check_val_every_n_epoch=None,
+        limit_val_batches=t.get("limit_val_batches", 1.0),
+        log_every_n_steps=int(t.get("log_every", 10)),
+        num_sanity_val_steps=0,
+        reload_dataloaders_every_n_epochs=1,
+        deterministic=bool(t.get("deterministic", False)),
+        enable_progress_bar=True,
+        callbacks=[
+            ckpt,
+            LearningRateMonitor("step"),
+            TQDMProgressBar(refresh_rate=int(t.get("log_every", 10))),
+        ],
+        logger=[
+            TensorBoardLogger(run_dir, name="tb", version=""),
+            CSVLogger(run_dir, name="csv", version=""),
+        ],
+        plugins=[AtomicCheckpointIO()],
+    )
+
+
+def train(cfg: DictConfig, run_dir: str | Path, resume: bool = False) -> Path:
+    """Train (or resume from ``run_dir/checkpoints/last.ckpt``); returns the path of ``last.ckpt``."""
+    run_dir = Path(run_dir)
+    L.seed_everything(int(cfg.get("seed", 0)), workers=True, verbose=False)
+    trainer = build_trainer(cfg, run_dir)
+    last = run_dir / "checkpoints" / "last.ckpt"
+    module = HoloModule(cfg)
+    trainer.fit(
+        module, datamodule=HoloDataModule(cfg), ckpt_path=str(last) if resume and last.is_file() else None
+    )
+    return last

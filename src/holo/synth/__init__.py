@@ -1,0 +1,1 @@
+"""Synthetic driving worlds from OSM, rendered with the nuScenes rig and written as a nuScenes dataset."""

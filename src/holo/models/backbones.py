@@ -1,0 +1,117 @@
+"""Convolutional building blocks: the EfficientNet image backbone, ResNet basic blocks, weight loading.
+
+torchvision does not import beside the CPU build of torch used here, so the ResNet-18 style blocks are
+written out (two 3x3 convolutions with batch norm and an identity or 1x1 shortcut, He et al. 2016).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+import torch.nn.functional as F
+from efficientnet_pytorch import EfficientNet
+from torch import nn
+
+from holo.errors import InputError
+
+#: Image backbones selectable through ``model.image_backbone.name``.
+BACKBONES = ("efficientnet-b0",)
+
+
+def load_state_dict_file(module: nn.Module, path: str | Path, what: str) -> list[str]:
+    """Load the tensors of a local ``torch.save``-d state dict whose names and shapes match ``module``.
+
+    Accepts a bare state dict or one wrapped under ``"state_dict"``/``"model"``. Entries of the file that
+    the module does not have, or whose shapes differ, are skipped and returned (by name) so callers can
+    report them; a file that matches nothing is an error, since it is surely the wrong file.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{what} weights file {str(path)!r} does not exist")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises several unrelated types for a corrupt or foreign file
+        raise InputError(f"{what} weights file {str(path)!r} is not a torch state dict: {exc}") from exc
+    for key in ("state_dict", "model"):
+        if isinstance(state, dict) and isinstance(state.get(key), dict):
+            state = state[key]
+    if not isinstance(state, dict):
+        raise InputError(f"{what} weights file {str(path)!r} holds a {type(state).__name__}, not a state dict")
+    own = module.state_dict()
+    matched = {k: v for k, v in state.items() if k in own and tuple(v.shape) == tuple(own[k].shape)}
+    if not matched:
+        raise InputError(f"{what} weights file {str(path)!r} has no tensor matching the model's names and shapes")
+    module.load_state_dict(matched, strict=False)
+    return sorted(set(state) - set(matched))
+
+
+class BasicBlock(nn.Module):
+    """ResNet basic block: conv3x3-BN-ReLU-conv3x3-BN plus a (projected) shortcut, then ReLU."""
+
+    def __init__(self, in_ch: int, out_ch: int, stride: int = 1) -> None:
+        super().__init__()
+        self.conv1 = nn.Conv2d(in_ch, out_ch, 3, stride, 1, bias=False)
+        self.bn1 = nn.BatchNorm2d(out_ch)
+        self.conv2 = nn.Conv2d(out_ch, out_ch, 3, 1, 1, bias=False)
+        self.bn2 = nn.BatchNorm2d(out_ch)
+        self.shortcut: nn.Module = nn.Identity()
+        if stride != 1 or in_ch != out_ch:
+            self.shortcut = nn.Sequential(nn.Conv2d(in_ch, out_ch, 1, stride, bias=False), nn.BatchNorm2d(out_ch))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        y = F.relu(self.bn1(self.conv1(x)), inplace=True)
+        return F.relu(self.bn2(self.conv2(y)) + self.shortcut(x), inplace=True)
+
+
+def resnet_layer(in_ch: int, out_ch: int, blocks: int = 2, stride: int = 1) -> nn.Sequential:
+    """A ResNet stage of ``blocks`` basic blocks, the first one strided."""
+    return nn.Sequential(
+        BasicBlock(in_ch, out_ch, stride), *(BasicBlock(out_ch, out_ch) for _ in range(blocks - 1))
+    )
+
+
+def conv_bn_relu(in_ch: int, out_ch: int, kernel: int = 3, stride: int = 1) -> nn.Sequential:
+    return nn.Sequential(
+        nn.Conv2d(in_ch, out_ch, kernel, stride, kernel // 2, bias=False), nn.BatchNorm2d(out_ch), nn.ReLU(inplace=True)
+    )
+
+
+class ImageBackbone(nn.Module):
+    """EfficientNet trunk returning one stride-16 feature map that fuses the stride-16 and -32 stages.
+
+    The stride-32 output is upsampled onto the stride-16 one, concatenated and fused by two 3x3
+    convolutions, as LSS's camera encoder does. The classifier head of EfficientNet is dropped (it would
+    receive no gradient). Weights load from a local efficientnet-pytorch checkpoint file.
+    """
+
+    def __init__(self, name: str = "efficientnet-b0", out_channels: int = 512, weights: str | None = None) -> None:
+        super().__init__()
+        if name not in BACKBONES:
+            raise InputError(f"model.image_backbone.name {name!r} is not one of {list(BACKBONES)}")
+        self.net = EfficientNet.from_name(name)
+        if weights:
+            load_state_dict_file(self.net, weights, "model.image_backbone")
+        for unused in ("_conv_head", "_bn1", "_avg_pooling", "_dropout", "_fc"):
+            delattr(self.net, unused)
+        strides = [max(torch.atleast_1d(torch.tensor(b._block_args.stride)).tolist()) for b in self.net._blocks]
+        # The stride-16 feature is the output of the block before the last downsampling block.
+        self.split = max(i for i, s in enumerate(strides) if s > 1) - 1
+        c16 = self.net._blocks[self.split]._block_args.output_filters
+        c32 = self.net._blocks[-1]._block_args.output_filters
+        self.fuse = nn.Sequential(conv_bn_relu(c16 + c32, out_channels), conv_bn_relu(out_channels, out_channels))
+        self.out_channels = out_channels
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """[B, 3, H, W] ImageNet-normalised images -> [B, out_channels, H/16, W/16]."""
+        net = self.net
+        x = net._swish(net._bn0(net._conv_stem(x)))
+        n = len(net._blocks)
+        x16 = x
+        for i, block in enumerate(net._blocks):
+            rate = net._global_params.drop_connect_rate * i / n
+            x = block(x, drop_connect_rate=rate)
+            if i == self.split:
+                x16 = x
+        x32 = F.interpolate(x, size=x16.shape[-2:], mode="bilinear", align_corners=False)
+        return self.fuse(torch.cat([x16, x32], 1))

@@ -1,0 +1,162 @@
+"""BEV perception: lift camera features with a depth distribution, splat them onto the BEV grid, encode.
+
+The lift/splat scheme is that of LSS (Philion & Fidler 2020); the code is holo's own. The BEV grid is the
+project's heading-up raster (docs/conventions.md): an ego point (forward f, left l) falls in pixel
+``(u, v) = (W/2 - l/mpp, H/2 - f/mpp)``, so Phi_bev and a map tile are related exactly by ``H_gt``.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from holo.geometry import GridSpec
+from holo.models.backbones import ImageBackbone, conv_bn_relu, resnet_layer
+
+
+def depth_bins(start: float, stop: float, step: float) -> torch.Tensor:
+    """Centres of the depth bins covering [start, stop) metres (paper: 4..27 m at 1 m -> 23 bins)."""
+    n = round((stop - start) / step)
+    if n <= 0 or abs(n * step - (stop - start)) > 1e-6:
+        raise ValueError(f"depth range [{start}, {stop}) is not a positive whole number of {step} m bins")
+    return start + step * (torch.arange(n, dtype=torch.float32) + 0.5)
+
+
+class LiftSplat(nn.Module):
+    """Camera features -> depth-weighted frustum features -> sum-pooled BEV grid [B, C, H_bev, W_bev]."""
+
+    def __init__(
+        self,
+        grid: GridSpec,
+        image_size: tuple[int, int],
+        in_channels: int,
+        context_channels: int,
+        depth: tuple[float, float, float],
+        z_range: tuple[float, float],
+        stride: int = 16,
+    ) -> None:
+        super().__init__()
+        h, w = image_size
+        if h % stride or w % stride:
+            raise ValueError(f"image size {h}x{w} is not divisible by the feature stride {stride}")
+        self.grid, self.z_range, self.context_channels = grid, z_range, context_channels
+        self.register_buffer("depths", depth_bins(*depth), persistent=False)
+        fh, fw = h // stride, w // stride
+        # Centres of the stride x stride pixel blocks, in the integer-centred pixel convention of K.
+        v = (torch.arange(fh, dtype=torch.float32) + 0.5) * stride - 0.5
+        u = (torch.arange(fw, dtype=torch.float32) + 0.5) * stride - 0.5
+        d = self.depths
+        dd, vv, uu = torch.meshgrid(d, v, u, indexing="ij")
+        self.register_buffer("frustum", torch.stack([uu, vv, dd], -1), persistent=False)  # [D, fh, fw, 3]
+        self.head = nn.Conv2d(in_channels, len(d) + context_channels, 1)
+
+    def geometry(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        """Ego-frame xyz [B, N, D, fh, fw, 3] of every frustum point, in float32."""
+        post_rot = batch["post_rot"].float()
+        post_trans = batch["post_trans"].float()
+        k = batch["intrinsics"].float()
+        rot, trans = batch["sensor2ego_rot"].float(), batch["sensor2ego_trans"].float()
+        b, n = k.shape[:2]
+        pts = self.frustum.view(1, 1, -1, 3) - post_trans.view(b, n, 1, 3)
+        pts = pts @ torch.linalg.inv(post_rot).transpose(-1, -2)  # undo the image augmentation
+        pts = torch.cat([pts[..., :2] * pts[..., 2:], pts[..., 2:]], -1)  # (u d, v d, d)
+        cam_to_ego = rot @ torch.linalg.inv(k)
+        pts = pts @ cam_to_ego.transpose(-1, -2) + trans.view(b, n, 1, 3)
+        return pts.view(b, n, *self.frustum.shape)
+
+    def splat(self, feats: torch.Tensor, xyz: torch.Tensor) -> torch.Tensor:
+        """Sum frustum features [B, N, D, fh, fw, C] into BEV cells by a single vectorised index_add."""
+        b, c = feats.shape[0], feats.shape[-1]
+        g = self.grid
+        col = torch.floor(g.width / 2.0 - xyz[..., 1] / g.mpp).long()
+        row = torch.floor(g.height / 2.0 - xyz[..., 0] / g.mpp).long()
+        z = xyz[..., 2]
+        keep = (col >= 0) & (col < g.width) & (row >= 0) & (row < g.height)
+        keep &= (z >= self.z_range[0]) & (z < self.z_range[1])
+        bidx = torch.arange(b, device=feats.device).view(b, *([1] * (xyz.dim() - 2)))
+        flat = (bidx * g.height + row) * g.width + col
+        out = feats.new_zeros(b * g.height * g.width, c)
+        out.index_add_(0, flat[keep], feats[keep])
+        return out.view(b, g.height, g.width, c).permute(0, 3, 1, 2)
+
+    def forward(self, cam_feats: torch.Tensor, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        """[B*N, C_in, fh, fw] camera features -> [B, C_ctx, H_bev, W_bev]."""
+        b, n = batch["intrinsics"].shape[:2]
+        out = self.head(cam_feats)
+        nd = len(self.depths)
+        depth = out[:, :nd].softmax(1)
+        ctx = out[:, nd:]
+        vol = depth.unsqueeze(1) * ctx.unsqueeze(2)  # [B*N, C, D, fh, fw]
+        vol = vol.view(b, n, *vol.shape[1:]).permute(0, 1, 3, 4, 5, 2)  # [B, N, D, fh, fw, C]
+        with torch.autocast(device_type=cam_feats.device.type, enabled=False):
+            xyz = self.geometry(batch)
+            return self.splat(vol.float(), xyz)
+
+
+class BEVEncoder(nn.Module):
+    """ResNet-18 style trunk (stem, stages 1-3) with a two-step upsampling decoder back to full size."""
+
+    def __init__(self, in_channels: int, out_channels: int, width: int = 64) -> None:
+        super().__init__()
+        self.stem = conv_bn_relu(in_channels, width, 7, 2)
+        self.layer1 = resnet_layer(width, width)
+        self.layer2 = resnet_layer(width, 2 * width, stride=2)
+        self.layer3 = resnet_layer(2 * width, 4 * width, stride=2)
+        self.up1 = nn.Sequential(conv_bn_relu(5 * width, 4 * width), conv_bn_relu(4 * width, 4 * width))
+        self.up2 = nn.Sequential(conv_bn_relu(4 * width, 2 * width), nn.Conv2d(2 * width, out_channels, 1))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        size = x.shape[-2:]
+        x1 = self.layer1(self.stem(x))
+        x3 = self.layer3(self.layer2(x1))
+        y = F.interpolate(x3, size=x1.shape[-2:], mode="bilinear", align_corners=False)
+        y = self.up1(torch.cat([x1, y], 1))
+        y = F.interpolate(y, size=size, mode="bilinear", align_corners=False)
+        return self.up2(y)
+
+
+class BEVPerception(nn.Module):
+    """Images (or, in oracle mode, the ground-truth BEV masks) -> Phi_bev [B, C, H, W] and 2-class logits.
+
+    ``mode="camera"`` runs backbone -> lift/splat -> BEV encoder; ``mode="oracle"`` feeds the batch's
+    ``bev_target`` straight into the BEV encoder, an upper bound that also trains fast on a CPU.
+    """
+
+    def __init__(
+        self,
+        grid: GridSpec,
+        feature_dim: int,
+        mode: str = "camera",
+        image_size: tuple[int, int] = (128, 352),
+        backbone: str = "efficientnet-b0",
+        backbone_channels: int = 512,
+        backbone_weights: str | None = None,
+        context_channels: int = 64,
+        depth: tuple[float, float, float] = (4.0, 27.0, 1.0),
+        z_range: tuple[float, float] = (-10.0, 10.0),
+        encoder_width: int = 64,
+        n_classes: int = 2,
+    ) -> None:
+        super().__init__()
+        if mode not in ("camera", "oracle"):
+            raise ValueError(f"model.bev_input must be 'camera' or 'oracle', got {mode!r}")
+        self.mode = mode
+        if mode == "camera":
+            self.backbone = ImageBackbone(backbone, backbone_channels, backbone_weights)
+            self.lift = LiftSplat(grid, image_size, backbone_channels, context_channels, depth, z_range)
+            in_ch = context_channels
+        else:
+            in_ch = n_classes
+        self.encoder = BEVEncoder(in_ch, feature_dim, encoder_width)
+        self.seg_head = nn.Conv2d(feature_dim, n_classes, 1)
+
+    def forward(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+        if self.mode == "oracle":
+            bev = batch["bev_target"].float()
+        else:
+            images = batch["images"]
+            feats = self.backbone(images.flatten(0, 1))
+            bev = self.lift(feats, batch)
+        phi = self.encoder(bev)
+        return phi, self.seg_head(phi)

@@ -1,0 +1,81 @@
+"""Siamese feature encoder, the all-pairs correlation pyramid and its windowed lookup.
+
+The lookup samples a (2r+1)^2 window around continuous coordinates of the map feature grid. Coordinates
+follow the project's raster convention ((0, 0) = top-left corner, pixel centres at +0.5), which is
+exactly ``grid_sample(..., align_corners=False)`` once x is normalised by the width and y by the
+height separately, so BEV and map grids of any (non-square, different) sizes are handled. The
+reference implementations normalise both axes by one size and so only work on square grids.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from holo.models.backbones import conv_bn_relu, resnet_layer
+
+
+class SiameseEncoder(nn.Module):
+    """Shared-weight ResNet encoder: [B, C, H, W] -> [B, D, H/4, W/4] (two stride-2 stages, 1x1 proj)."""
+
+    def __init__(self, in_channels: int, out_channels: int, width: int = 64) -> None:
+        super().__init__()
+        self.net = nn.Sequential(
+            conv_bn_relu(in_channels, width, 3, 2),
+            resnet_layer(width, width),
+            resnet_layer(width, 2 * width, stride=2),
+            nn.Conv2d(2 * width, out_channels, 1),
+        )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(x)
+
+
+def correlation_pyramid(f_bev: torch.Tensor, f_map: torch.Tensor, levels: int = 2) -> list[torch.Tensor]:
+    """All-pairs ReLU(F_bev . F_map) and its 2x average-pooled levels, as float32 [B*Nb, 1, Hm, Wm].
+
+    The dot product is divided by sqrt(D) (as IHN does) to keep the volume O(1) whatever D is; a
+    constant factor that the ReLU and the learnt layers absorb.
+    """
+    b, d, hb, wb = f_bev.shape
+    hm, wm = f_map.shape[-2:]
+    corr = torch.einsum("bdn,bdm->bnm", f_bev.flatten(2), f_map.flatten(2)) / math.sqrt(d)
+    corr = F.relu(corr).float().reshape(b * hb * wb, 1, hm, wm)
+    pyramid = [corr]
+    for _ in range(levels - 1):
+        pyramid.append(F.avg_pool2d(pyramid[-1], 2))
+    return pyramid
+
+
+def window_offsets(radius: int, device: torch.device | None = None) -> torch.Tensor:
+    """[(2r+1), (2r+1), 2] integer (du, dv) offsets, rows varying dv and columns du."""
+    r = torch.arange(-radius, radius + 1, dtype=torch.float32, device=device)
+    dv, du = torch.meshgrid(r, r, indexing="ij")
+    return torch.stack([du, dv], -1)
+
+
+def lookup(pyramid: list[torch.Tensor], coords: torch.Tensor, radius: int) -> torch.Tensor:
+    """Sample every pyramid level in a window around ``coords``.
+
+    Args:
+        pyramid: from ``correlation_pyramid``; level l is the map grid downsampled by 2^l.
+        coords: [B, Hb, Wb, 2] continuous (u, v) positions on the level-0 map feature grid.
+        radius: window radius r, in pixels of each level (so coarser levels see farther).
+
+    Returns:
+        [B, levels * (2r+1)^2, Hb, Wb] correlations, zero outside the map.
+    """
+    b, hb, wb, _ = coords.shape
+    offsets = window_offsets(radius, coords.device)
+    out = []
+    for level, corr in enumerate(pyramid):
+        h, w = corr.shape[-2:]
+        centre = coords.reshape(b * hb * wb, 1, 1, 2) / 2**level
+        pts = centre + offsets
+        norm = torch.stack([2 * pts[..., 0] / w - 1, 2 * pts[..., 1] / h - 1], -1)
+        sampled = F.grid_sample(corr, norm.to(corr.dtype), mode="bilinear", padding_mode="zeros", align_corners=False)
+        out.append(sampled.view(b, hb, wb, -1))
+    return torch.cat(out, -1).permute(0, 3, 1, 2)

@@ -1,0 +1,92 @@
+"""HOLO's homography-guided pose estimator: correlation computed once, then N cheap lookup iterations.
+
+Each iteration projects the centres of the BEV feature grid into the map feature grid with the current
+(detached, as in RAFT/IHN) homography, looks up a (2r+1)^2 window of both correlation levels there,
+appends the projected-coordinate offset from the prior (2 channels) and lets the head update the
+estimate. Only the head runs per iteration, which is why the marginal cost of an iteration is small.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from holo.geometry import GridSpec, apply_homography
+from holo.models.correlation import SiameseEncoder, correlation_pyramid, lookup
+from holo.models.homography_head import HomographyHead, PoseState, float32_region, prior_state
+from holo.models.pose_head import PoseHead
+
+#: Correlation features are computed at 1/4 of the BEV and map grids (paper, Sec. 3.4).
+FEATURE_STRIDE = 4
+
+
+def stack_states(states: list[PoseState]) -> dict[str, list[torch.Tensor]]:
+    """Per-iteration estimates -> the model's output lists."""
+    return {
+        "pose_tile": [s.pose for s in states],
+        "homography": [s.h for s in states],
+        "corners": [s.corners for s in states],
+        "valid": [s.valid for s in states],
+    }
+
+
+class CorrelationEstimator(nn.Module):
+    """(Phi_bev, Phi_map) -> per-iteration poses and homographies, BEV and map grids of any sizes."""
+
+    def __init__(
+        self,
+        bev: GridSpec,
+        map_grid: GridSpec,
+        feature_dim: int,
+        corr_dim: int = 128,
+        encoder_width: int = 64,
+        radius: int = 4,
+        levels: int = 2,
+        iterations: int = 6,
+        decoder_width: int = 128,
+        head: str = "homography",
+        translation_scale_m: float = 30.0,
+        yaw_scale_rad: float = 0.5,
+    ) -> None:
+        super().__init__()
+        if iterations < 1:
+            raise ValueError(f"model.estimator.iterations must be >= 1, got {iterations}")
+        self.bev, self.map_grid = bev, map_grid
+        self.bev_feat, self.map_feat = bev.scaled(FEATURE_STRIDE), map_grid.scaled(FEATURE_STRIDE)
+        if self.map_feat.height % 2 ** (levels - 1) or self.map_feat.width % 2 ** (levels - 1):
+            raise ValueError(f"map feature grid {self.map_feat} cannot be pooled into {levels} levels")
+        self.radius, self.levels, self.iterations = radius, levels, iterations
+        self.encoder = SiameseEncoder(feature_dim, corr_dim, encoder_width)
+        in_ch = levels * (2 * radius + 1) ** 2 + 2
+        hw = (self.bev_feat.height, self.bev_feat.width)
+        if head == "homography":
+            unit = map_grid.width / self.map_feat.width
+            self.head: nn.Module = HomographyHead(in_ch, decoder_width, hw, bev, map_grid, unit)
+        elif head == "pose":
+            self.head = PoseHead(in_ch, decoder_width, hw, bev, map_grid, translation_scale_m, yaw_scale_rad)
+        else:
+            raise ValueError(f"model.estimator.head must be 'homography' or 'pose', got {head!r}")
+        # BEV feature-cell centres in full-resolution BEV pixels, [Hb'*Wb', 2].
+        centres = self.bev_feat.pixel_centers().reshape(-1, 2) * FEATURE_STRIDE
+        self.register_buffer("centres", centres, persistent=False)
+
+    def project(self, h: torch.Tensor) -> torch.Tensor:
+        """[B, 3, 3] BEV->map homographies -> [B, Hb', Wb', 2] coordinates on the map feature grid."""
+        uv = apply_homography(h, self.centres.expand(h.shape[0], -1, -1))
+        uv = uv * (self.map_feat.width / self.map_grid.width)
+        return uv.view(h.shape[0], self.bev_feat.height, self.bev_feat.width, 2)
+
+    def forward(self, phi_bev: torch.Tensor, phi_map: torch.Tensor) -> dict[str, list[torch.Tensor]]:
+        f_bev, f_map = self.encoder(phi_bev), self.encoder(phi_map)
+        state = prior_state(self.bev, self.map_grid, phi_bev.shape[0], phi_bev.device)
+        states = []
+        with float32_region(phi_bev):
+            pyramid = correlation_pyramid(f_bev, f_map, self.levels)
+            x0 = self.project(state.h)
+        for _ in range(self.iterations):
+            with float32_region(phi_bev):
+                x = self.project(state.h.detach())
+                feats = torch.cat([lookup(pyramid, x, self.radius), (x - x0).permute(0, 3, 1, 2)], 1)
+            state = self.head(feats, state)
+            states.append(state)
+        return stack_states(states)

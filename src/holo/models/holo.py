@@ -1,0 +1,127 @@
+"""Assembly of HOLO and its variants from a config: ``build_model(cfg)``.
+
+``model.name`` picks the fusion (``holo``: correlation + lookup iterations; ``holo_ca``: attention),
+``model.estimator.head`` the decoder (``homography`` or ``pose``), ``model.bev_input`` the BEV source
+(``camera`` or ``oracle``). See docs/model.md for every key.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from omegaconf import DictConfig
+from torch import nn
+
+from holo.errors import InputError
+from holo.geometry import GridSpec
+from holo.models.bev import BEVPerception
+from holo.models.config import grids_from_config, require
+from holo.models.estimator import CorrelationEstimator
+from holo.models.holo_ca import CrossAttentionEstimator
+from holo.models.map_encoder import MapEncoder
+
+MODEL_NAMES = ("holo", "holo_ca")
+
+
+class HOLO(nn.Module):
+    """BEV perception + map encoder + pose estimator; ``forward(batch)`` -> the output dict of docs/model.md."""
+
+    def __init__(self, bev: BEVPerception, map_encoder: MapEncoder, estimator: nn.Module, grids: tuple[GridSpec, GridSpec]):
+        super().__init__()
+        self.bev, self.map_encoder, self.estimator = bev, map_encoder, estimator
+        self.bev_grid, self.map_grid = grids
+
+    def check_batch(self, batch: dict[str, torch.Tensor]) -> None:
+        m = batch.get("map")
+        if m is None or m.dim() != 4 or tuple(m.shape[-2:]) != (self.map_grid.height, self.map_grid.width):
+            got = None if m is None else tuple(m.shape)
+            raise InputError(f"batch['map'] must be [B, 2, {self.map_grid.height}, {self.map_grid.width}], got {got}")
+        if self.bev.mode == "oracle":
+            t = batch.get("bev_target")
+            if t is None or tuple(t.shape[-2:]) != (self.bev_grid.height, self.bev_grid.width):
+                got = None if t is None else tuple(t.shape)
+                raise InputError(
+                    f"oracle BEV needs batch['bev_target'] [B, 2, {self.bev_grid.height}, {self.bev_grid.width}], got {got}"
+                )
+        elif "images" not in batch:
+            raise InputError("batch['images'] is missing (camera BEV input)")
+
+    def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, Any]:
+        self.check_batch(batch)
+        phi_bev, bev_logits = self.bev(batch)
+        phi_map, map_logits = self.map_encoder(batch["map"])
+        out: dict[str, Any] = self.estimator(phi_bev, phi_map)
+        out["bev_logits"], out["map_logits"] = bev_logits, map_logits
+        return out
+
+
+def build_model(cfg: DictConfig) -> nn.Module:
+    """The model described by ``cfg`` (sections ``grid``, ``data``, ``model``)."""
+    bev_grid, map_grid = grids_from_config(cfg)
+    m = require(cfg, "model")
+    name = m.get("name", "holo")
+    if name not in MODEL_NAMES:
+        raise InputError(f"config field 'model.name' is {name!r}, expected one of {list(MODEL_NAMES)}")
+    dim = int(require(cfg, "model.feature_dim"))
+    n_classes = int(m.get("n_classes", 2))
+    mode = m.get("bev_input", "camera")
+    if mode not in ("camera", "oracle"):
+        raise InputError(f"config field 'model.bev_input' is {mode!r}, expected 'camera' or 'oracle'")
+    kwargs: dict[str, Any] = {}
+    if mode == "camera":
+        bb, lift = require(cfg, "model.image_backbone"), require(cfg, "model.lift")
+        kwargs = dict(
+            image_size=tuple(require(cfg, "data.image_size")),
+            backbone=bb.name,
+            backbone_channels=int(bb.channels),
+            backbone_weights=bb.get("weights"),
+            context_channels=int(lift.context_dim),
+            depth=tuple(float(v) for v in lift.depth),
+            z_range=tuple(float(v) for v in lift.z_range),
+        )
+    width = int(require(cfg, "model.bev_encoder.width"))
+    try:
+        bev = BEVPerception(bev_grid, dim, mode, encoder_width=width, n_classes=n_classes, **kwargs)
+        me = require(cfg, "model.map_encoder")
+        map_encoder = MapEncoder(
+            dim, n_classes, int(me.embed_dim), int(me.vgg_blocks), int(me.decoder_dim), me.get("weights")
+        )
+        est = require(cfg, "model.estimator")
+        head_kwargs = dict(
+            head=est.head,
+            iterations=int(est.iterations),
+            decoder_width=int(est.decoder_width),
+            translation_scale_m=float(est.get("translation_scale_m", 30.0)),
+            yaw_scale_rad=float(est.get("yaw_scale_rad", 0.5)),
+        )
+        if name == "holo":
+            estimator: nn.Module = CorrelationEstimator(
+                bev_grid,
+                map_grid,
+                dim,
+                corr_dim=int(est.corr_dim),
+                encoder_width=int(est.encoder_width),
+                radius=int(est.radius),
+                levels=int(est.levels),
+                **head_kwargs,
+            )
+        else:
+            ca = require(cfg, "model.ca")
+            estimator = CrossAttentionEstimator(
+                bev_grid,
+                map_grid,
+                dim,
+                patch=int(ca.patch),
+                embed_dim=int(ca.embed_dim),
+                token_dim=int(ca.token_dim),
+                layers=int(ca.layers),
+                heads=int(ca.heads),
+                warp=bool(ca.warp),
+                **head_kwargs,
+            )
+    except ValueError as exc:
+        if isinstance(exc, InputError):
+            raise
+        raise InputError(f"config: {exc}") from exc
+    return HOLO(bev, map_encoder, estimator, (bev_grid, map_grid))

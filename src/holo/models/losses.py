@@ -1,0 +1,83 @@
+"""HOLO's training loss (paper, Sec. 3.6): semantic BCE on BEV and map plus per-iteration pose terms.
+
+    L = λ_sem (BCE_bev + BCE_map) + Σ_i γ^(N-i-1) (λ_trans ||t̂_i - t||² + λ_ori |wrap(θ̂_i - θ)|)
+
+with the paper's weights λ_sem = 1000, λ_trans = 1, λ_ori = 10 and γ = 0.85 (HC-Net's iteration
+weighting). Translation is in metres and yaw in radians, both in the tile frame.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+from omegaconf import DictConfig
+from torch import nn
+
+from holo.errors import InputError
+from holo.geometry import angle_diff
+from holo.models.config import require
+
+TRANSLATION_NORMS = ("squared", "euclidean")
+
+
+class HoloLoss(nn.Module):
+    """``loss(output, batch) -> (total, terms)``; terms are detached scalars named for logging."""
+
+    def __init__(
+        self,
+        lambda_sem: float = 1000.0,
+        lambda_trans: float = 1.0,
+        lambda_ori: float = 10.0,
+        gamma: float = 0.85,
+        pos_weight: float = 2.13,
+        translation_norm: str = "squared",
+    ) -> None:
+        super().__init__()
+        if translation_norm not in TRANSLATION_NORMS:
+            raise ValueError(f"loss.translation_norm must be one of {TRANSLATION_NORMS}, got {translation_norm!r}")
+        self.lambda_sem, self.lambda_trans, self.lambda_ori, self.gamma = lambda_sem, lambda_trans, lambda_ori, gamma
+        self.translation_norm = translation_norm
+        self.register_buffer("pos_weight", torch.tensor(float(pos_weight)), persistent=False)
+
+    def bce(self, logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        return F.binary_cross_entropy_with_logits(logits.float(), target.float(), pos_weight=self.pos_weight)
+
+    def forward(self, out: dict[str, Any], batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        gt = batch["pose_gt_tile"].float()
+        terms: dict[str, torch.Tensor] = {}
+        bce_bev, bce_map = self.bce(out["bev_logits"], batch["bev_target"]), self.bce(out["map_logits"], batch["map_target"])
+        total = self.lambda_sem * (bce_bev + bce_map)
+        terms["bce_bev"], terms["bce_map"] = bce_bev, bce_map
+        n = len(out["pose_tile"])
+        pose_loss = total.new_zeros(())
+        for i, pose in enumerate(out["pose_tile"]):
+            err_xy = (pose[:, :2].float() - gt[:, :2]).norm(dim=-1)
+            err_yaw = angle_diff(pose[:, 2].float(), gt[:, 2]).abs()
+            trans = err_xy.square() if self.translation_norm == "squared" else err_xy
+            w = self.gamma ** (n - i - 1)
+            pose_loss = pose_loss + w * (self.lambda_trans * trans.mean() + self.lambda_ori * err_yaw.mean())
+            terms[f"pos_err_m/{i}"] = err_xy.mean()
+            terms[f"yaw_err_deg/{i}"] = err_yaw.mean() * (180.0 / math.pi)
+        terms["pose"] = pose_loss
+        total = total + pose_loss
+        terms["total"] = total
+        return total, {k: v.detach() for k, v in terms.items()}
+
+
+def build_loss(cfg: DictConfig) -> HoloLoss:
+    """The loss described by the ``loss`` section of ``cfg``."""
+    c = require(cfg, "loss")
+    try:
+        return HoloLoss(
+            lambda_sem=float(c.lambda_sem),
+            lambda_trans=float(c.lambda_trans),
+            lambda_ori=float(c.lambda_ori),
+            gamma=float(c.gamma),
+            pos_weight=float(c.pos_weight),
+            translation_norm=str(c.get("translation_norm", "squared")),
+        )
+    except ValueError as exc:
+        raise InputError(f"config: {exc}") from exc

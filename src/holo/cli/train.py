@@ -1,0 +1,59 @@
+"""``holo train CONFIG [key=value ...]`` and ``holo eval CONFIG --checkpoint CKPT``."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from holo.config import load_config
+
+
+def _train(args: argparse.Namespace) -> int:
+    from holo.train.trainer import train
+
+    cfg = load_config(args.config, args.overrides)
+    run_dir = Path(args.run_dir or Path("runs") / Path(args.config).stem)
+    last = train(cfg, run_dir, resume=args.resume)
+    print(f"checkpoints: {last.parent}  logs: {run_dir}")
+    return 0
+
+
+def _eval(args: argparse.Namespace) -> int:
+    from holo.train.evaluate import evaluate, report_text, write_json
+
+    overrides = list(args.overrides)
+    if args.noise_m is not None:
+        overrides.append(f"data.noise_m={args.noise_m}")
+    if args.bev_mpp is not None:
+        overrides.append(f"grid.bev.mpp={args.bev_mpp}")
+    cfg = load_config(args.config, overrides)
+    report = evaluate(
+        cfg, args.checkpoint, split=args.split, num_workers=args.workers, device=args.device, limit=args.limit
+    )
+    print(report_text(report, name=Path(args.config).stem))
+    if args.json:
+        write_json(report, args.json)
+        print(f"json: {args.json}")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("train", help="train a model from a config")
+    p.add_argument("config")
+    p.add_argument("--run-dir", help="where checkpoints and logs go (default runs/<config name>)")
+    p.add_argument("--resume", action="store_true", help="continue from RUN_DIR/checkpoints/last.ckpt")
+    p.add_argument("overrides", nargs="*", help="config overrides key=value")
+    p.set_defaults(func=_train)
+
+    e = sub.add_parser("eval", help="evaluate a checkpoint with the paper's tables")
+    e.add_argument("config")
+    e.add_argument("--checkpoint", required=True)
+    e.add_argument("--split", default="val")
+    e.add_argument("--json", help="write the numbers to this JSON file")
+    e.add_argument("--noise-m", type=float, help="prior translation noise (robustness table: 40)")
+    e.add_argument("--bev-mpp", type=float, help="BEV resolution (cross-resolution table: 0.5)")
+    e.add_argument("--workers", type=int, default=0)
+    e.add_argument("--device", default="cpu")
+    e.add_argument("--limit", type=int, help="evaluate only the first N samples")
+    e.add_argument("overrides", nargs="*", help="config overrides key=value")
+    e.set_defaults(func=_eval)

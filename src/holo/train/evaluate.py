@@ -1,0 +1,131 @@
+"""Evaluation of a checkpoint with the paper's tables (final iteration, every iteration, IoU)."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+from torch.utils.data import DataLoader
+from tqdm import tqdm
+
+from holo.data.datamodule import build_dataset
+from holo.data.dataset import collate
+from holo.errors import InputError
+from holo.metrics import format_table
+from holo.train.module import EvalAccumulator, HoloModule
+
+#: Config sections that must match between a checkpoint and the evaluation config.
+ARCH_SECTIONS = ("model", "grid")
+
+
+def _flatten(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out |= _flatten(v, f"{prefix}{k}.")
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def load_checkpoint(
+    path: str | Path, cfg: DictConfig | None = None, map_location: str = "cpu"
+) -> tuple[HoloModule, DictConfig]:
+    """Load a training checkpoint; with ``cfg``, refuse one whose architecture differs, naming the keys."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"checkpoint {path} does not exist")
+    try:
+        ckpt = torch.load(path, map_location=map_location, weights_only=False)
+        saved = OmegaConf.create(ckpt["hyper_parameters"]["cfg"])
+    except (KeyError, RuntimeError, EOFError, OSError) as exc:
+        raise InputError(f"{path} is not a holo checkpoint: {exc}") from exc
+    if cfg is not None:
+        a = _flatten({s: OmegaConf.to_container(saved[s]) for s in ARCH_SECTIONS if s in saved})
+        b = _flatten({s: OmegaConf.to_container(cfg[s]) for s in ARCH_SECTIONS if s in cfg})
+        diff = sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k) and not k.endswith(".weights"))
+        if diff:
+            shown = ", ".join(f"{k} (checkpoint {a.get(k)!r}, config {b.get(k)!r})" for k in diff[:6])
+            raise InputError(f"checkpoint {path} was trained with another config: {shown}")
+    module = HoloModule(saved)
+    module.load_state_dict(ckpt["state_dict"])
+    return module.eval(), saved
+
+
+def evaluate(
+    cfg: DictConfig,
+    checkpoint: str | Path,
+    split: str = "val",
+    batch_size: int | None = None,
+    num_workers: int = 0,
+    device: str = "cpu",
+    limit: int | None = None,
+) -> dict:
+    """Run a checkpoint over a split with fixed priors; returns the report (see ``EvalAccumulator.report``)."""
+    module, _ = load_checkpoint(checkpoint, cfg)
+    module.to(device)
+    ds = build_dataset(cfg, split, train=False)
+    if limit:
+        ds.frames = ds.frames[:limit]
+    loader = DataLoader(
+        ds,
+        batch_size=batch_size or int(cfg.train.batch_size),
+        shuffle=False,
+        num_workers=num_workers,
+        collate_fn=collate,
+    )
+    acc = EvalAccumulator()
+    with torch.inference_mode():
+        for batch in tqdm(loader, desc=f"eval {split}", unit="batch"):
+            if "pose_gt" not in batch:
+                continue
+            batch = {k: v.to(device) if isinstance(v, torch.Tensor) else v for k, v in batch.items()}
+            acc.update(module(batch), batch)
+    report = acc.report()
+    report["split"], report["checkpoint"] = split, str(checkpoint)
+    report["skipped"] = len(ds.skipped)
+    return report
+
+
+def report_text(report: dict, name: str = "HOLO") -> str:
+    """The paper's tables as text: final iteration, per iteration, lateral/longitudinal, IoU."""
+    lines = [format_table({name: report}, title=f"Localization ({report.get('split', '')}, final iteration)")]
+    per = {f"iteration {i + 1}": r for i, r in enumerate(report["per_iteration"])}
+    lines += ["", format_table(per, title="Per iteration")]
+    lines += [
+        "",
+        f"lateral error {report['lateral_m']:.2f} m, longitudinal error {report['longitudinal_m']:.2f} m, "
+        f"median position {report['median_position_m']:.2f} m, median yaw {report['median_orientation_deg']:.2f}°",
+    ]
+    iou = report["iou"]
+    lines += [
+        f"IoU: BEV road {iou['bev_road']:.2f}, BEV building {iou['bev_building']:.2f}, "
+        f"map road {iou['map_road']:.2f}, map building {iou['map_building']:.2f}"
+    ]
+    return "\n".join(lines)
+
+
+def _finite_or_null(x):
+    """NaN/inf (e.g. IoU of a class absent everywhere) -> null, so the file is strict JSON."""
+    if isinstance(x, dict):
+        return {k: _finite_or_null(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_finite_or_null(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def write_json(report: dict, path: str | Path) -> None:
+    """Write the report atomically."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".json")
+    with os.fdopen(fd, "w") as f:
+        json.dump(_finite_or_null(report), f, indent=2, allow_nan=False)
+    os.replace(tmp, path)

@@ -15,6 +15,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+IMAGENET_MEAN = np.array([0.485, 0.456, 0.406], dtype=np.float32)
+IMAGENET_STD = np.array([0.229, 0.224, 0.225], dtype=np.float32)
+
 
 @dataclass(frozen=True)
 class AugmentConfig:
@@ -70,3 +73,16 @@ def post_transform(affine: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     trans = np.zeros(3)
     trans[:2] = affine[:, 2]
     return rot, trans
+
+
+def to_network_image(
+    image: np.ndarray, affine: np.ndarray, out_hw: tuple[int, int], decode_factor: float = 1.0
+) -> np.ndarray:
+    """RGB uint8 image (decoded at ``decode_factor`` of the original size) -> [3, H, W] float32 network input.
+
+    ``affine`` maps original pixels to output pixels; it is rescaled for the decoded image.
+    """
+    decoded = affine.copy()
+    decoded[:, :2] /= decode_factor
+    out = warp_image(image, decoded, out_hw).astype(np.float32) / 255.0
+    return ((out - IMAGENET_MEAN) / IMAGENET_STD).transpose(2, 0, 1)

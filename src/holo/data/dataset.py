@@ -11,7 +11,7 @@ import torch
 from PIL import Image
 from torch.utils.data import Dataset
 
-from holo.data.augment import AugmentConfig, post_transform, sample_transform, warp_image
+from holo.data.augment import AugmentConfig, post_transform, sample_transform, to_network_image
 from holo.data.frames import DatasetAdapter, Frame
 from holo.data.maps import MapProvider
 from holo.data.priors import sample_prior, token_rng
@@ -19,9 +19,6 @@ from holo.errors import InputError
 from holo.geometry import SE2, GridSpec, homography_to_corners, relative_pose_to_homography
 
 log = logging.getLogger(__name__)
-
-IMAGENET_MEAN = np.array([0.485, 0.456, 0.406], dtype=np.float32)
-IMAGENET_STD = np.array([0.229, 0.224, 0.225], dtype=np.float32)
 
 
 @dataclass(frozen=True)
@@ -121,12 +118,7 @@ class LocalizationDataset(Dataset):
             h, w = _image_hw(cam.image_path)
             affine = sample_transform((h, w), out_hw, self.cfg.augment, aug_rng)
             img, factor = load_image(cam.image_path, float(np.abs(affine[:, :2]).max()))
-            decoded = affine.copy()
-            decoded[:, :2] /= factor  # the same map, from decoded-image pixels
-            img = warp_image(img, decoded, out_hw)
-            images.append(
-                ((img.astype(np.float32) / 255.0 - IMAGENET_MEAN) / IMAGENET_STD).transpose(2, 0, 1)
-            )
+            images.append(to_network_image(img, affine, out_hw, factor))
             r, t = post_transform(affine)
             post_rots.append(r)
             post_trans.append(t)

@@ -13,10 +13,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 import torch
 
+from holo.data.augment import IMAGENET_MEAN, IMAGENET_STD
 from holo.geometry import GridSpec
 
-IMAGENET_MEAN = np.array([0.485, 0.456, 0.406])
-IMAGENET_STD = np.array([0.229, 0.224, 0.225])
 ROAD_RGB = np.array([0.55, 0.55, 0.55])
 BUILDING_RGB = np.array([0.85, 0.45, 0.3])
 

@@ -2,4 +2,13 @@
 
 __version__ = "0.1.0"
 
-__all__ = ["__version__"]
+__all__ = ["LocalizationResult", "Localizer", "__version__"]
+
+
+def __getattr__(name: str):
+    # The API pulls in torch and the model; import it only when asked for.
+    if name in ("Localizer", "LocalizationResult"):
+        from holo import api
+
+        return getattr(api, name)
+    raise AttributeError(f"module 'holo' has no attribute {name!r}")

@@ -1,0 +1,162 @@
+"""The Python API: ``Localizer.from_checkpoint(path).localize(images, calibration, prior, osm)``."""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import DictConfig
+
+from holo.config import grids
+from holo.data.augment import AugmentConfig, post_transform, sample_transform, to_network_image
+from holo.errors import InputError
+from holo.geometry import SE2
+from holo.osm import OSMMap, read_osm, resolve_origin
+from holo.osm.raster import CityRaster, OutsideMapWarning
+
+
+@dataclass
+class LocalizationResult:
+    """Estimates for a batch of B queries (world frame: ENU metres, yaw CCW from east in radians)."""
+
+    pose: np.ndarray  # [B, 3] final estimate
+    per_iteration: np.ndarray  # [B, I, 3] estimate after each iteration
+    homography: np.ndarray  # [B, 3, 3] final BEV px -> map-tile px homography
+    pose_tile: np.ndarray  # [B, 3] final estimate in the prior's tile frame (forward, left, yaw)
+    confidence: np.ndarray  # [B] in (0, 1]: 1 / (1 + last-iteration step in m + in deg)
+
+
+def confidence_from_iterates(per_iteration: np.ndarray) -> np.ndarray:
+    """Convergence of the refinement: iterates that stop moving are trusted more.
+
+    ``1 / (1 + |Δxy| m + |Δyaw| deg)`` of the last update. A single-iteration model has no update to
+    measure and gets NaN.
+    """
+    if per_iteration.shape[1] < 2:
+        return np.full(per_iteration.shape[0], np.nan)
+    d = per_iteration[:, -1] - per_iteration[:, -2]
+    dyaw = np.degrees(np.abs(np.angle(np.exp(1j * d[:, 2]))))
+    return 1.0 / (1.0 + np.hypot(d[:, 0], d[:, 1]) + dyaw)
+
+
+class Localizer:
+    """A trained HOLO model with its preprocessing, ready to localize camera rigs on OSM maps."""
+
+    def __init__(self, model: torch.nn.Module, cfg: DictConfig, device: str | torch.device = "cpu") -> None:
+        self.cfg, self.device = cfg, torch.device(device)
+        self.model = model.to(self.device).eval()
+        self.bev_grid, self.map_grid = grids(cfg)
+        self.image_size = tuple(int(v) for v in cfg.data.image_size)
+        self.n_cameras = int(cfg.data.get("n_cameras", 6))
+        self._rasters: dict[int, CityRaster] = {}
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path, device: str | torch.device = "cpu") -> Localizer:
+        from holo.train.evaluate import load_checkpoint
+
+        module, cfg = load_checkpoint(path, map_location=str(device))
+        return cls(module.model, cfg, device)
+
+    def map_raster(
+        self, osm: str | Path | OSMMap | CityRaster, origin: str | tuple[float, float] | None = None
+    ) -> CityRaster:
+        """The map-input raster of an OSM source (built once per source and kept)."""
+        if isinstance(osm, CityRaster):
+            return osm
+        key = id(osm) if isinstance(osm, OSMMap) else hash((str(Path(osm).resolve()), str(origin)))
+        if key not in self._rasters:
+            if not isinstance(osm, OSMMap):
+                if origin is None:
+                    raise InputError(f"an origin (city name or 'LAT,LON') is needed to align {osm}")
+                osm = read_osm(osm, resolve_origin(origin), progress=False)
+            self._rasters[key] = CityRaster.build(osm, self.map_grid.mpp, road_width_m=None, oversample=2)
+        return self._rasters[key]
+
+    def _check(self, name: str, a: np.ndarray, shape: tuple) -> np.ndarray:
+        a = np.asarray(a, dtype=np.float64)
+        if a.shape[-len(shape) :] != shape or a.ndim not in (len(shape), len(shape) + 1):
+            raise InputError(
+                f"{name} must be {list(shape)} or [B, {', '.join(map(str, shape))}], got {list(a.shape)}"
+            )
+        return a if a.ndim == len(shape) + 1 else a[None]
+
+    def localize(
+        self,
+        images,
+        intrinsics,
+        sensor2ego_rot,
+        sensor2ego_trans,
+        prior,
+        osm: str | Path | OSMMap | CityRaster,
+        origin: str | tuple[float, float] | None = None,
+    ) -> LocalizationResult:
+        """Localize B rigs of N cameras: images [B?][N] of HxWx3 uint8 RGB (any size: they are resized
+        and cropped exactly as in evaluation), intrinsics [B?, N, 3, 3] of those images, camera -> ego
+        rotation [B?, N, 3, 3] and translation [B?, N, 3], prior [B?, 3] (x, y, yaw) in the map frame."""
+        n = self.n_cameras
+        k = self._check("intrinsics", intrinsics, (n, 3, 3))
+        rot = self._check("sensor2ego_rot", sensor2ego_rot, (n, 3, 3))
+        trans = self._check("sensor2ego_trans", sensor2ego_trans, (n, 3))
+        priors = self._check("prior", prior, (3,))
+        if isinstance(images, np.ndarray) and images.ndim == 4:
+            images = images[None]
+        elif (
+            not isinstance(images, np.ndarray)
+            and len(images)
+            and isinstance(images[0], np.ndarray)
+            and images[0].ndim == 3
+        ):
+            images = [images]
+        b = len(priors)
+        if not (len(images) == b == len(k) == len(rot) == len(trans)):
+            raise InputError(
+                f"batch sizes differ: {len(images)} image sets, {b} priors, {len(k)} calibrations"
+            )
+        raster = self.map_raster(osm, origin)
+        net_imgs, post_r, post_t, tiles = [], [], [], []
+        for i in range(b):
+            if len(images[i]) != n:
+                raise InputError(f"expected {n} camera images per rig, got {len(images[i])}")
+            for img in images[i]:
+                if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
+                    raise InputError(f"images must be HxWx3 uint8 RGB arrays, got {img.shape} {img.dtype}")
+                affine = sample_transform(img.shape[:2], self.image_size, AugmentConfig(), None)
+                net_imgs.append(to_network_image(img, affine, self.image_size))
+                r, t = post_transform(affine)
+                post_r.append(r)
+                post_t.append(t)
+            with warnings.catch_warnings():
+                warnings.simplefilter("error", OutsideMapWarning)
+                try:
+                    tiles.append(raster.tile(*priors[i], self.map_grid))
+                except OutsideMapWarning as exc:
+                    raise InputError(
+                        f"prior {priors[i].round(1).tolist()} lies outside the OSM map {raster.bounds}"
+                    ) from exc
+        f32 = lambda a: torch.as_tensor(np.asarray(a), dtype=torch.float32, device=self.device)  # noqa: E731
+        h, w = self.image_size
+        batch = {
+            "images": f32(net_imgs).reshape(b, n, 3, h, w),
+            "intrinsics": f32(k),
+            "sensor2ego_rot": f32(rot),
+            "sensor2ego_trans": f32(trans),
+            "post_rot": f32(post_r).reshape(b, n, 3, 3),
+            "post_trans": f32(post_t).reshape(b, n, 3),
+            "map": f32(tiles),
+        }
+        with torch.inference_mode():
+            out = self.model(batch)
+        prior_t = SE2(torch.as_tensor(priors, dtype=torch.float64))
+        per_it = torch.stack(
+            [prior_t.compose(SE2(p.double().cpu())).data for p in out["pose_tile"]], 1
+        ).numpy()
+        return LocalizationResult(
+            pose=per_it[:, -1],
+            per_iteration=per_it,
+            homography=out["homography"][-1].double().cpu().numpy(),
+            pose_tile=out["pose_tile"][-1].double().cpu().numpy(),
+            confidence=confidence_from_iterates(per_it),
+        )

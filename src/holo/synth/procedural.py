@@ -23,6 +23,7 @@ class ProceduralConfig:
     lot_size: tuple[float, float] = (14.0, 30.0)
     setback: float = 5.5
     empty_lot_fraction: float = 0.15
+    margin: float = 60.0
 
 
 def procedural_city(seed: int, cfg: ProceduralConfig | None = None) -> tuple[list[Road], list[Building]]:
@@ -32,7 +33,9 @@ def procedural_city(seed: int, cfg: ProceduralConfig | None = None) -> tuple[lis
     nx_, ny_ = cfg.blocks[0] + 1, cfg.blocks[1] + 1
     xs = np.concatenate([[0.0], np.cumsum(rng.uniform(*cfg.block_size, nx_ - 1))])
     ys = np.concatenate([[0.0], np.cumsum(rng.uniform(*cfg.block_size, ny_ - 1))])
-    xs, ys = xs - xs.mean(), ys - ys.mean()
+    # The city starts ``margin`` metres north-east of the origin, so its frame has no negative coordinates
+    # (nuScenes map frames and basemaps assume that).
+    xs, ys = xs + cfg.margin, ys + cfg.margin
     gx, gy = np.meshgrid(xs, ys, indexing="ij")
     nodes = np.stack([gx, gy], -1) + rng.uniform(-cfg.jitter, cfg.jitter, (nx_, ny_, 2))
 

@@ -66,7 +66,8 @@ class GroundRaster:
         return out
 
 
-def _fill(img: np.ndarray, geom: shapely.Geometry, value: int, x0: float, y1: float, mpp: float) -> None:
+def fill_geometry(img: np.ndarray, geom: shapely.Geometry, value: int, x0: float, y1: float, mpp: float) -> None:
+    """Fill the polygons of ``geom`` into a north-up raster whose top-left corner is (x0, y1) metres."""
     polys = [g for g in getattr(geom, "geoms", [geom]) if g.geom_type == "Polygon" and not g.is_empty]
     rings = [r for p in polys for r in (p.exterior, *p.interiors)]
     if not rings:
@@ -85,7 +86,7 @@ def ground_raster(world: World, bbox: tuple[float, float, float, float], mpp: fl
     w, h = int(np.ceil((x1 - x0) / mpp)), int(np.ceil((y1 - y0) / mpp))
     img = np.full((h, w), CLASSES["terrain"], np.uint8)
     for geom, cls in ((world.sidewalk, "sidewalk"), (world.drivable, "road"), (world.markings, "lane_marking")):
-        _fill(img, shapely.clip_by_rect(geom, x0, y0, x1, y1), CLASSES[cls], x0, y1, mpp)
+        fill_geometry(img, shapely.clip_by_rect(geom, x0, y0, x1, y1), CLASSES[cls], x0, y1, mpp)
     return GroundRaster(img, x0, y1, mpp)
 
 
@@ -96,7 +97,7 @@ def car_mesh(cars: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     verts, faces, part = [], [], []
     for k, (ln, wd, ht, z0) in enumerate(CAR_BOXES):
         b = trimesh.creation.box(extents=(ln, wd, ht))
-        verts.append(b.vertices + [0.0, 0.0, z0 + ht / 2])
+        verts.append(b.vertices + np.array([0.0, 0.0, z0 + ht / 2]))
         faces.append(b.faces + sum(len(v) for v in verts[:-1]))
         part.append(np.full(len(b.faces), k))
     tv, tf, tp = np.concatenate(verts), np.concatenate(faces), np.concatenate(part)

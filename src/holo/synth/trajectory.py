@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -110,7 +111,7 @@ def drive(
         v_cruise = SPEED_LIMIT.get(road.highway.removesuffix("_link"), 8.3) * rng.uniform(*cfg.speed_factor)
         length = v_cruise * cfg.duration_s + 30.0
         path = _route(world, a, b, length, rng)
-        edges = [g.edges[p, q] for p, q in zip(path[:-1], path[1:], strict=True)]
+        edges = [g.edges[p, q] for p, q in itertools.pairwise(path)]
         if any(e["oneway_from"] is not None for e in edges):
             offset = 0.0
         else:

@@ -8,6 +8,7 @@ intersect the ground analytically and keep meshes for what stands on it (walls a
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field
 
@@ -139,7 +140,7 @@ def build_graph(roads: list[Road]) -> nx.Graph:
     g = nx.Graph()
     for i, r in enumerate(roads):
         keys = [_key(p) for p in r.coords]
-        for a, b in zip(keys[:-1], keys[1:], strict=True):
+        for a, b in itertools.pairwise(keys):
             if a != b:
                 g.add_edge(a, b, road=i, oneway_from=a if r.oneway else None)
     return g
@@ -192,7 +193,7 @@ def _walls(buildings: list[Building]) -> Walls:
                     axis=1,
                 ).reshape(-1, 3)
                 base = nv + 4 * np.arange(m)[:, None]
-                tri = np.concatenate([base + [0, 1, 2], base + [0, 2, 3]], axis=1).reshape(-1, 3)
+                tri = np.concatenate([base + np.array([0, 1, 2]), base + np.array([0, 2, 3])], axis=1).reshape(-1, 3)
                 verts.append(quad)
                 faces.append(tri)
                 nv += 4 * m

@@ -1,0 +1,182 @@
+"""End-to-end generation of a synthetic nuScenes dataset from a world."""
+
+from __future__ import annotations
+
+import re
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+import shapely
+from tqdm import tqdm
+
+from holo.errors import InputError
+from holo.synth.lighting import CONDITIONS, sample_lighting
+from holo.synth.nuscenes_writer import (
+    MapExpansion,
+    NuScenesTables,
+    Tokens,
+    basemap,
+    staged_directory,
+    write_bytes,
+    write_json,
+)
+from holo.synth.render import Renderer, ground_raster
+from holo.synth.rig import nuscenes_rig
+from holo.synth.sdmap import ErrorModel, write_sdmap
+from holo.synth.trajectory import DriveConfig, Trajectory, drive
+from holo.synth.world import CLASSES, World, car_footprints
+
+GENERATOR = "holo.synth"
+#: Format of this dataset layout, recorded in meta.json.
+LAYOUT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class SynthConfig:
+    """Settings of one generated dataset."""
+
+    scenes: int = 4
+    seed: int = 0
+    image_size: tuple[int, int] = (800, 450)  # width, height
+    version: str = "v1.0-holo"
+    drive: DriveConfig = field(default_factory=DriveConfig)
+    error_model: ErrorModel = field(default_factory=ErrorModel)
+    traffic_per_scene: int = 6
+    val_fraction: float = 0.25
+    ground_mpp: float = 0.1
+    view_margin_m: float = 150.0
+    jpeg_quality: int = 90
+    conditions: tuple[str, ...] = tuple(CONDITIONS)
+
+    def __post_init__(self) -> None:
+        w, h = self.image_size
+        if w <= 0 or h <= 0:
+            raise InputError(f"image size must be positive, got {w}x{h}")
+        if self.scenes <= 0:
+            raise InputError(f"number of scenes must be positive, got {self.scenes}")
+        if not re.fullmatch(r"[A-Za-z0-9._-]+", self.version):
+            raise InputError(f"version '{self.version}' must be a plain folder name")
+        unknown = set(self.conditions) - set(CONDITIONS)
+        if unknown or not self.conditions:
+            raise InputError(f"unknown lighting conditions {sorted(unknown)}; expected some of {list(CONDITIONS)}")
+
+
+def _location_name(name: str) -> str:
+    loc = re.sub(r"[^a-z0-9]+", "-", name.lower()).strip("-")
+    return loc or "world"
+
+
+def _scene_rng(seed: int, *keys: int) -> np.random.Generator:
+    return np.random.default_rng(np.random.SeedSequence([seed, *keys]))
+
+
+def _encode(ext: str, img: np.ndarray, params: list[int]) -> bytes:
+    ok, buf = cv2.imencode(ext, np.ascontiguousarray(img), params)
+    if not ok:
+        raise RuntimeError(f"OpenCV could not encode a {img.shape} image as {ext}")
+    return buf.tobytes()
+
+
+def _traffic(world: World, ego: Trajectory, n: int, cfg: DriveConfig, rng: np.random.Generator) -> list[Trajectory]:
+    cars = []
+    for _ in range(n):
+        try:
+            cars.append(drive(world, rng, cfg, near=ego.xy[0], near_radius=120.0))
+        except InputError:
+            break
+    return cars
+
+
+def generate(
+    out: str | Path,
+    world: World,
+    origin: tuple[float, float],
+    location: str,
+    cfg: SynthConfig,
+    overwrite: bool = False,
+    world_info: dict | None = None,
+    progress: bool = True,
+) -> Path:
+    """Render ``cfg.scenes`` drives through ``world`` and write them as a nuScenes dataroot at ``out``."""
+    out = Path(out)
+    location = _location_name(location)
+    x0w, y0w, x1w, y1w = world.bounds
+    if x0w < cfg.view_margin_m / 10 or y0w < cfg.view_margin_m / 10:
+        raise ValueError(
+            f"the world must lie north-east of its origin (nuScenes map frames are non-negative), bounds {world.bounds}"
+        )
+    canvas = (float(np.ceil(x1w + 50.0)), float(np.ceil(y1w + 50.0)))
+    width, height = cfg.image_size
+    cams = nuscenes_rig(width, height)
+    tokens = Tokens(_scene_rng(cfg.seed, 0))
+
+    drives, traffic, lights = [], [], []
+    for i in range(cfg.scenes):
+        rng = _scene_rng(cfg.seed, 1, i)
+        ego = drive(world, rng, cfg.drive)
+        drives.append(ego)
+        traffic.append(_traffic(world, ego, cfg.traffic_per_scene, cfg.drive, rng))
+        cond = cfg.conditions[int(rng.integers(len(cfg.conditions)))] if len(cfg.conditions) > 1 else cfg.conditions[0]
+        lights.append(sample_lighting(rng, cond))
+    # Parked cars must leave every ego drive free (the cameras sit inside the ego's own footprint).
+    parked = world.parked_cars
+    if len(parked):
+        path = shapely.union_all([shapely.LineString(d.xy).buffer(1.6) for d in drives])
+        parked = parked[~shapely.intersects(car_footprints(parked), path)]
+    renderer = Renderer(world, cams, parked, cfg.seed)
+    n_val = min(cfg.scenes - 1, max(1 if cfg.scenes > 1 else 0, round(cfg.val_fraction * cfg.scenes)))
+
+    with staged_directory(out, overwrite) as stage:
+        tables = NuScenesTables(tokens, cams)
+        names = []
+        bar = tqdm(total=sum(len(d.t) for d in drives), desc="holo synth", unit="sample", disable=not progress)
+        for i, (ego, cars, light) in enumerate(zip(drives, traffic, lights, strict=True)):
+            name = f"scene-{i + 1:04d}"
+            names.append(name)
+            log = tables.add_log(location, f"holo-{location}-{cfg.seed}-{i + 1:04d}", "2026-01-01-00-00-00")
+            scene = tables.add_scene(name, log, f"holo synthetic, {light.condition}, {len(cars)} moving cars")
+            x0, y0 = ego.xy.min(0) - cfg.view_margin_m
+            x1, y1 = ego.xy.max(0) + cfg.view_margin_m
+            ground = ground_raster(world, (x0, y0, x1, y1), cfg.ground_mpp)
+            paint = np.arange(len(cars))
+            prev = dict.fromkeys(c.channel for c in cams)
+            t0 = 1_700_000_000_000_000 + i * 3_600_000_000
+            for k, pose in enumerate(ego.poses):
+                sample = tables.add_sample(scene, t0 + round(ego.t[k] * 1e6))
+                others = np.array([c.poses[k] for c in cars]).reshape(-1, 3)
+                # Traffic that would overlap the ego is hidden for that frame.
+                ego_box = car_footprints(pose[None])[0].buffer(1.0)
+                keep = ~shapely.intersects(car_footprints(others), ego_box) if len(others) else np.zeros(0, bool)
+                frame = renderer.render(pose, others[keep], paint[keep], light, ground, _scene_rng(cfg.seed, 2, i, k))
+                for c, cam in enumerate(cams):
+                    fname = f"samples/{cam.channel}/{name}__{cam.channel}__{sample['timestamp']}.jpg"
+                    jpg = _encode(".jpg", frame.rgb[c][..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, cfg.jpeg_quality])
+                    write_bytes(stage / fname, jpg)
+                    sd = tables.add_sample_data(sample, cam.channel, pose, fname, (width, height), prev[cam.channel])
+                    prev[cam.channel] = sd
+                    png = _encode(".png", frame.semantic[c], [])
+                    write_bytes(stage / "holo" / "semantic" / cam.channel / f"{sd['token']}.png", png)
+                bar.update()
+        bar.close()
+        tables.write(stage / cfg.version)
+        write_json(stage / "maps" / "expansion" / f"{location}.json", MapExpansion(tokens).build(world, canvas))
+        write_bytes(stage / "maps" / "basemap" / f"{location}.png", _encode(".png", basemap(world, canvas), []))
+        sd_rel = f"holo/sdmap/{location}.osm"
+        errors = write_sdmap(world, origin, stage / sd_rel, cfg.error_model, _scene_rng(cfg.seed, 3))
+        write_json(stage / "holo" / "splits.json", {"train": names[: len(names) - n_val], "val": names[len(names) - n_val:]})
+        cfg_json = asdict(cfg)
+        write_json(stage / "holo" / "meta.json", {
+            "generator": GENERATOR,
+            "layout_version": LAYOUT_VERSION,
+            "version": cfg.version,
+            "seed": cfg.seed,
+            "settings": cfg_json,
+            "classes": CLASSES,
+            "locations": {location: {"origin": [origin[0], origin[1]], "sdmap": sd_rel, "error_model": errors,
+                                     "world": world_info or {}}},
+            "scenes": {n: {"lighting": lt.to_json(), "moving_cars": len(c)}
+                       for n, lt, c in zip(names, lights, traffic, strict=True)},
+        })
+    return out

@@ -1,0 +1,123 @@
+"""The SD map of a synthetic dataset: the true world perturbed by an OSM-like error model, as an OSM file.
+
+Real OSM is not the truth: a whole city is shifted by a roughly constant drift (nuScenes needed
+hand-tuned corrections of ~1e-4 deg, facts.md), nodes are off by a metre or so, and some roads and
+buildings are missing. ``ErrorModel`` reproduces these three errors; the realised values are recorded in
+the dataset's meta.json. The file is written in WGS84 about the dataset origin with pyosmium, so the
+dataset is aligned through holo's ordinary path ``read_osm(path, resolve_origin("LAT,LON"))``.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import osmium
+import shapely
+
+from holo.errors import InputError
+from holo.geometry import LocalENU
+from holo.synth.world import World
+
+
+@dataclass(frozen=True)
+class ErrorModel:
+    """SD-map errors: constant drift (m), per-node Gaussian jitter (m, per axis), dropped fractions.
+
+    ``drift_m`` None draws the drift from an isotropic Gaussian of ``drift_sigma_m`` per axis.
+    """
+
+    drift_m: tuple[float, float] | None = None
+    drift_sigma_m: float = 2.0
+    jitter_m: float = 0.5
+    drop_roads: float = 0.05
+    drop_buildings: float = 0.1
+
+    def __post_init__(self) -> None:
+        for name in ("drift_sigma_m", "jitter_m"):
+            if not getattr(self, name) >= 0:
+                raise InputError(f"error model: {name} must be >= 0, got {getattr(self, name)}")
+        for name in ("drop_roads", "drop_buildings"):
+            if not 0.0 <= getattr(self, name) < 1.0:
+                raise InputError(f"error model: {name} must be in [0, 1), got {getattr(self, name)}")
+
+
+def _node_key(xy: np.ndarray) -> list[tuple[float, float]]:
+    return [(round(float(x), 3), round(float(y), 3)) for x, y in xy]
+
+
+def write_sdmap(
+    world: World, origin: tuple[float, float], path: Path, model: ErrorModel, rng: np.random.Generator
+) -> dict:
+    """Write the perturbed SD map of ``world`` to ``path`` (.osm XML) and return the realised error record."""
+    drift = np.array(model.drift_m if model.drift_m is not None else rng.normal(0.0, model.drift_sigma_m, 2))
+    keep_r = rng.random(len(world.roads)) >= model.drop_roads
+    keep_b = rng.random(len(world.buildings)) >= model.drop_buildings
+    roads = [r for r, k in zip(world.roads, keep_r, strict=True) if k]
+    buildings = [b for b, k in zip(world.buildings, keep_b, strict=True) if k]
+
+    # One OSM node per distinct vertex, so junctions stay shared after jitter (as in real OSM).
+    ring_lists: list[list[np.ndarray]] = [[r.coords[:, :2]] for r in roads]
+    for b in buildings:
+        for poly in getattr(b.polygon, "geoms", [b.polygon]):
+            ring_lists.append([np.asarray(rg.coords)[:-1, :2] for rg in (poly.exterior, *poly.interiors)])
+    keys: dict[tuple[float, float], int] = {}
+    for rings in ring_lists:
+        for ring in rings:
+            for k in _node_key(ring):
+                keys.setdefault(k, len(keys) + 1)
+    xy = np.array(list(keys), dtype=np.float64).reshape(-1, 2)
+    xy = xy + drift + rng.normal(0.0, model.jitter_m, xy.shape)
+    enu = LocalENU(*origin)
+    latlon = enu.to_geodetic(xy[:, 0], xy[:, 1], 0.0)[:, :2]
+
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if tmp.exists():
+        tmp.unlink()
+    with osmium.SimpleWriter(str(tmp)) as w:
+        for nid, (lat, lon) in enumerate(latlon, start=1):
+            w.add_node(osmium.osm.mutable.Node(id=nid, location=(float(lon), float(lat)), version=1))
+        way_id = 1
+        for r in roads:
+            tags = {"highway": r.highway, **{k: v for k, v in r.tags.items() if k in ("name", "ref")}}
+            if r.lanes is not None:
+                tags["lanes"] = str(r.lanes)
+            if r.width is not None:
+                tags["width"] = f"{r.width:g}"
+            if r.oneway:
+                tags["oneway"] = "yes"
+            ids = [keys[k] for k in _node_key(r.coords[:, :2])]
+            w.add_way(osmium.osm.mutable.Way(id=way_id, nodes=ids, tags=tags, version=1))
+            way_id += 1
+        relations = []
+        for b in buildings:
+            tags = {"building": b.tags.get("building", "yes"), "height": f"{b.height:.1f}"}
+            polys = list(getattr(b.polygon, "geoms", [b.polygon]))
+            members = []
+            for poly in polys:
+                for role, ring in [("outer", poly.exterior), *(("inner", i) for i in poly.interiors)]:
+                    ids = [keys[k] for k in _node_key(np.asarray(ring.coords)[:-1, :2])]
+                    simple = len(polys) == 1 and not poly.interiors
+                    w.add_way(osmium.osm.mutable.Way(id=way_id, nodes=[*ids, ids[0]], tags=tags if simple else {},
+                                                     version=1))
+                    members.append(("w", way_id, role))
+                    way_id += 1
+            if len(members) > 1:
+                relations.append((members, {"type": "multipolygon", **tags}))
+        for rid, (members, tags) in enumerate(relations, start=1):
+            w.add_relation(osmium.osm.mutable.Relation(id=rid, members=members, tags=tags, version=1))
+    os.replace(tmp, path)
+    dlat, dlon = (enu.to_geodetic(*drift, 0.0)[:2] - np.array(origin)).tolist()
+    return {
+        **asdict(model),
+        "drift_m": drift.round(4).tolist(),
+        "drift_deg": [dlat, dlon],
+        "roads_dropped": int((~keep_r).sum()),
+        "roads_total": len(world.roads),
+        "buildings_dropped": int((~keep_b).sum()),
+        "buildings_total": len(world.buildings),
+        "sdmap_bounds_m": list(shapely.MultiPoint(xy).bounds) if len(xy) else None,
+    }

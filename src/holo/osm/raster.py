@@ -1,0 +1,365 @@
+"""Heading-up raster tiles of OSM roads and buildings, drawn directly or cut from a city-scale cache.
+
+Conventions (docs/conventions.md, ``holo.geometry.GridSpec``): a tile centred at world pose
+(x, y, yaw) puts a point at (forward f, left l) metres from the centre at continuous pixel
+``(u, v) = (W/2 - l/mpp, H/2 - f/mpp)``, pixel centres at +0.5. cv2 puts integer coordinates at pixel
+centres, so drawing coordinates are ``(u, v) - 0.5``, passed with ``SHIFT`` fractional bits.
+
+Output arrays are uint8 [C, H, W] of 0/1, one channel per class in the requested order.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import shapely
+from matplotlib.path import Path as MplPath
+
+from holo.errors import InputError
+from holo.geometry import GridSpec
+from holo.osm.index import MapIndex, tile_footprint
+from holo.osm.reader import OSMMap
+
+#: Classes a tile can hold, in their default channel order (the map input of HOLO: roads, buildings).
+CLASSES: tuple[str, ...] = ("road", "building")
+
+#: Fractional bits of the fixed-point coordinates handed to cv2 (1/16 px).
+SHIFT = 4
+
+_CACHE_VERSION = 2
+
+
+class OutsideMapWarning(UserWarning):
+    """A tile was requested entirely outside the map extract; an all-zero tile is returned."""
+
+
+def _check_classes(classes: tuple[str, ...] | list[str]) -> tuple[str, ...]:
+    classes = tuple(classes)
+    unknown = [c for c in classes if c not in CLASSES]
+    if unknown or not classes:
+        raise InputError(f"unknown map classes {unknown or classes!r}: choose from {', '.join(CLASSES)}")
+    return classes
+
+
+def _check_width(road_width_m: float | None) -> None:
+    if road_width_m is not None and not (road_width_m > 0 and math.isfinite(road_width_m)):
+        raise InputError(f"road width must be a positive number of metres, got {road_width_m}")
+
+
+def world_to_tile_px(xy: np.ndarray, x: float, y: float, yaw: float, grid: GridSpec) -> np.ndarray:
+    """[N, 2] world metres -> [N, 2] continuous (u, v) pixels of the tile centred at (x, y, yaw)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    dx, dy = xy[:, 0] - x, xy[:, 1] - y
+    f, l = c * dx + s * dy, -s * dx + c * dy
+    return np.stack([grid.width / 2.0 - l / grid.mpp, grid.height / 2.0 - f / grid.mpp], -1)
+
+
+def _fixed_point(uv: np.ndarray) -> np.ndarray:
+    """Continuous (u, v) pixels -> cv2 fixed-point int32 drawing coordinates (integers at pixel centres)."""
+    return np.round((uv - 0.5) * (1 << SHIFT)).astype(np.int32)
+
+
+def _to_px(parts: list[np.ndarray], x: float, y: float, yaw: float, grid: GridSpec) -> list[np.ndarray]:
+    """Transform many world coordinate arrays into tile pixels with one vectorised call."""
+    if not parts:
+        return []
+    uv = world_to_tile_px(np.concatenate(parts), x, y, yaw, grid)
+    return np.split(uv, np.cumsum([len(p) for p in parts])[:-1])
+
+
+def _fill(
+    canvas: np.ndarray, element_rings: list[list[np.ndarray]], x: float, y: float, yaw: float, grid: GridSpec
+):
+    """Set to 1 the pixels whose centres lie inside each element (even-odd over its rings: holes stay empty).
+
+    cv2.fillPoly rounds span ends to the nearest pixel and fills inclusively, so it grows shapes by up
+    to half a pixel (IoU ~0.9 against exact centre sampling for 10 px wide roads). Its fill is used as
+    a superset: pixels whose 8 neighbours are all filled are inside; only the remaining boundary band
+    is decided exactly, by point-in-polygon tests (matplotlib) of the pixel centres.
+    """
+    counts = [len(r) for r in element_rings]
+    rings_px = _to_px([ring for rings in element_rings for ring in rings], x, y, yaw, grid)
+    height, width = canvas.shape
+    kernel = np.ones((3, 3), np.uint8)
+    start = 0
+    for n in counts:  # one element at a time: overlapping buildings must not cancel under even-odd
+        rings = rings_px[start : start + n]
+        start += n
+        lo = np.floor(np.min([r.min(0) for r in rings], 0)).astype(int) - 1
+        hi = np.ceil(np.max([r.max(0) for r in rings], 0)).astype(int) + 1
+        u0, v0 = max(lo[0], 0), max(lo[1], 0)
+        u1, v1 = min(hi[0], width), min(hi[1], height)
+        if u0 >= u1 or v0 >= v1:
+            continue
+        local = np.zeros((v1 - v0, u1 - u0), np.uint8)
+        offset = np.array([u0, v0])
+        cv2.fillPoly(local, [_fixed_point(r - offset) for r in rings], 1, cv2.LINE_8, SHIFT)
+        inside = cv2.erode(local, kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0).astype(bool)
+        band_v, band_u = np.nonzero(local.astype(bool) & ~inside)
+        if len(band_u):
+            centres = np.stack([band_u + 0.5, band_v + 0.5], -1) + offset
+            hit = np.zeros(len(centres), bool)
+            for ring in rings:
+                hit ^= MplPath(ring).contains_points(centres)
+            inside[band_v[hit], band_u[hit]] = True
+        canvas[v0:v1, u0:u1] |= inside.view(np.uint8)
+
+
+def _outside(
+    bounds: tuple[float, float, float, float] | None, footprint: shapely.Polygon, pad_m: float
+) -> bool:
+    if bounds is None:
+        return True
+    xmin, ymin, xmax, ymax = bounds
+    return not footprint.intersects(shapely.box(xmin - pad_m, ymin - pad_m, xmax + pad_m, ymax + pad_m))
+
+
+def rasterize_tile(
+    source: OSMMap | MapIndex,
+    x: float,
+    y: float,
+    yaw: float,
+    grid: GridSpec,
+    road_width_m: float | None = None,
+    classes: tuple[str, ...] | list[str] = CLASSES,
+) -> np.ndarray:
+    """Draw the tile centred at world pose (x, y, yaw) directly from the vector map.
+
+    Roads are 1 px polylines when ``road_width_m`` is None (HOLO's map input), otherwise buffered
+    to that width in metres with round caps (5 m for the segmentation targets); buildings are filled
+    with holes kept. A tile entirely outside the extract warns (``OutsideMapWarning``) and is zero.
+    """
+    return _rasterize(source, x, y, yaw, grid, road_width_m, _check_classes(classes))
+
+
+def _rasterize(
+    source: OSMMap | MapIndex,
+    x: float,
+    y: float,
+    yaw: float,
+    grid: GridSpec,
+    road_width_m: float | None,
+    classes: tuple[str, ...],
+) -> np.ndarray:
+    _check_width(road_width_m)
+    index = source.index if isinstance(source, OSMMap) else source
+    out = np.zeros((len(classes), grid.height, grid.width), np.uint8)
+    pad = (road_width_m or 0.0) / 2.0
+    if _outside(index.bounds, tile_footprint(x, y, yaw, grid), pad):
+        warnings.warn(
+            f"tile at ({x:.1f}, {y:.1f}) m is entirely outside the map extract {index.bounds}; returning zeros",
+            OutsideMapWarning,
+            stacklevel=2,
+        )
+        return out
+    road_ids, building_ids = index.query(x, y, yaw, grid, margin_m=pad + grid.mpp)
+    for channel, name in enumerate(classes):
+        canvas = out[channel]
+        if name == "building":
+            _fill(canvas, [index.building_rings[i] for i in building_ids], x, y, yaw, grid)
+        elif road_width_m is None:
+            lines = [
+                _fixed_point(p) for p in _to_px([index.road_coords[i] for i in road_ids], x, y, yaw, grid)
+            ]
+            cv2.polylines(canvas, lines, False, 1, 1, cv2.LINE_8, SHIFT)
+        else:
+            rings = index.road_polygon_rings(road_width_m)
+            _fill(canvas, [rings[i] for i in road_ids], x, y, yaw, grid)
+    return out
+
+
+def _atomic_write(path: Path, write) -> None:
+    """Call ``write(file)`` on a temporary file beside ``path``, then move it into place."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+@dataclass
+class CityRaster:
+    """A whole map rasterized once, north-up, from which rotated tiles are cut with one affine warp.
+
+    ``data`` is [H, W, C] uint8 coverage (0 = empty, 255 = full; channels interleaved, as cv2 warps
+    them) at ``mpp`` metres per pixel, ``oversample`` times finer than the tiles it was built for
+    (``tile_mpp``); its top-left corner is at world (``x0``, ``y_top``). Coverage is the exact
+    centre-sampled raster ``supersample`` times finer again, area-averaged. A tile samples it
+    bilinearly and thresholds at half coverage: the interpolated coverage crosses 1/2 close to the
+    true edge, so edges land within a few hundredths of a tile pixel of direct rasterization.
+    """
+
+    data: np.ndarray
+    mpp: float
+    x0: float
+    y_top: float
+    classes: tuple[str, ...]
+    road_width_m: float | None
+    tile_mpp: float
+    alignment: dict | None = None  # the map's Alignment fields, for provenance
+
+    @classmethod
+    def build(
+        cls,
+        source: OSMMap | MapIndex,
+        mpp: float,
+        road_width_m: float | None = None,
+        margin_m: float = 8.0,
+        classes: tuple[str, ...] | list[str] = CLASSES,
+        oversample: int = 1,
+        supersample: int = 4,
+    ) -> CityRaster:
+        """Rasterize the whole map for tiles of ``mpp`` m/px.
+
+        1 px roads (``road_width_m`` None) are stored as bands one tile pixel wide. ``margin_m`` pads
+        the data bounds (at least half a road width is always added).
+        """
+        classes = _check_classes(classes)
+        _check_width(road_width_m)
+        if not (mpp > 0 and math.isfinite(mpp)) or oversample < 1 or supersample < 1:
+            raise InputError(
+                f"cache resolution must be positive: mpp={mpp}, over/supersample={oversample}/{supersample}"
+            )
+        index = source.index if isinstance(source, OSMMap) else source
+        if index.bounds is None:
+            raise InputError(f"map {index.map.source or ''} has no roads or buildings to rasterize")
+        stored = mpp / oversample
+        pad = margin_m + (road_width_m or mpp) / 2.0 + mpp
+        xmin, ymin, xmax, ymax = index.bounds
+        width, height = (
+            math.ceil((xmax - xmin + 2 * pad) / stored),
+            math.ceil((ymax - ymin + 2 * pad) / stored),
+        )
+        x0, y_top = xmin - pad, ymax + pad
+        grid = GridSpec(height * supersample, width * supersample, stored / supersample)
+        # A north-up raster is the heading-up tile with yaw = +pi/2 centred on the raster centre.
+        fine = _rasterize(
+            index,
+            x0 + width * stored / 2,
+            y_top - height * stored / 2,
+            math.pi / 2,
+            grid,
+            road_width_m or mpp,
+            classes,
+        )
+        data = np.empty((height, width, len(classes)), np.uint8)
+        for c in range(len(classes)):
+            fine[c] *= 255
+            data[..., c] = cv2.resize(fine[c], (width, height), interpolation=cv2.INTER_AREA)
+        del fine
+        alignment = {k: v for k, v in vars(index.map.alignment).items() if not k.startswith("_")}
+        return cls(data, stored, x0, y_top, classes, road_width_m, mpp, alignment)
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        """(xmin, ymin, xmax, ymax) world metres covered by the raster."""
+        h, w = self.data.shape[:2]
+        return self.x0, self.y_top - h * self.mpp, self.x0 + w * self.mpp, self.y_top
+
+    def _warp_matrix(self, x: float, y: float, yaw: float, grid: GridSpec) -> np.ndarray:
+        """2x3 map from tile pixel indices to raster pixel indices (cv2 WARP_INVERSE_MAP form)."""
+        c, s, k = math.cos(yaw), math.sin(yaw), grid.mpp / self.mpp
+        # Tile continuous (u, v) -> (f, l) -> world -> raster continuous (col, row), both at +0.5 centres:
+        # col = (x + f c - l s - x0)/mpp, row = (y_top - y - f s - l c)/mpp, f = (H/2 - v) m, l = (W/2 - u) m.
+        a = np.array([[s * k, -c * k], [c * k, s * k]])
+        u0, v0 = grid.width / 2.0, grid.height / 2.0
+        t = np.array([(x - self.x0) / self.mpp, (self.y_top - y) / self.mpp]) - a @ np.array([u0, v0])
+        # Index coordinates are continuous minus 0.5 on both sides.
+        t = t + a @ np.array([0.5, 0.5]) - 0.5
+        return np.concatenate([a, t[:, None]], 1)
+
+    def tile(self, x: float, y: float, yaw: float, grid: GridSpec) -> np.ndarray:
+        """The tile centred at world pose (x, y, yaw): uint8 [C, H, W] of 0/1, one bilinear warp."""
+        out = np.empty((len(self.classes), grid.height, grid.width), bool)
+        np.greater_equal(self._tile_hwc(x, y, yaw, grid).transpose(2, 0, 1), 128, out=out)
+        return out.view(np.uint8)
+
+    def tiles(self, poses: np.ndarray, grid: GridSpec) -> np.ndarray:
+        """Tiles for [N, 3] poses (x, y, yaw): uint8 [N, C, H, W]."""
+        poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+        out = np.empty((len(poses), len(self.classes), grid.height, grid.width), bool)
+        for i, (x, y, yaw) in enumerate(poses):
+            np.greater_equal(self._tile_hwc(x, y, yaw, grid).transpose(2, 0, 1), 128, out=out[i])
+        return out.view(np.uint8)
+
+    def _tile_hwc(self, x: float, y: float, yaw: float, grid: GridSpec) -> np.ndarray:
+        if _outside(self.bounds, tile_footprint(x, y, yaw, grid), 0.0):
+            warnings.warn(
+                f"tile at ({x:.1f}, {y:.1f}) m is entirely outside the cached map {self.bounds}; returning zeros",
+                OutsideMapWarning,
+                stacklevel=3,
+            )
+            return np.zeros((grid.height, grid.width, len(self.classes)), np.uint8)
+        out = cv2.warpAffine(
+            self.data,
+            self._warp_matrix(x, y, yaw, grid),
+            (grid.width, grid.height),
+            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=0,
+        )
+        return out.reshape(grid.height, grid.width, len(self.classes))
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Write the cache to ``path`` (.npz, bit-packed raster) atomically."""
+        meta = {
+            "version": _CACHE_VERSION,
+            "shape": list(self.data.shape),
+            "mpp": self.mpp,
+            "x0": self.x0,
+            "y_top": self.y_top,
+            "classes": list(self.classes),
+            "road_width_m": self.road_width_m,
+            "tile_mpp": self.tile_mpp,
+            "alignment": self.alignment,
+        }
+        _atomic_write(
+            Path(path), lambda f: np.savez_compressed(f, data=self.data, meta=np.array(json.dumps(meta)))
+        )
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> CityRaster:
+        """Read a cache written by ``save``; a missing, foreign or damaged file raises ``InputError``."""
+        path = Path(path)
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                meta = json.loads(str(z["meta"]))
+                data = z["data"]
+            if meta.get("version") != _CACHE_VERSION:
+                raise InputError(
+                    f"{path}: map cache version {meta.get('version')} is not {_CACHE_VERSION}; rebuild it"
+                )
+            if data.dtype != np.uint8 or list(data.shape) != meta["shape"]:
+                raise InputError(
+                    f"{path}: map cache raster {data.dtype}{list(data.shape)} does not match {meta['shape']}"
+                )
+            return cls(
+                data,
+                float(meta["mpp"]),
+                float(meta["x0"]),
+                float(meta["y_top"]),
+                tuple(meta["classes"]),
+                meta["road_width_m"],
+                float(meta["tile_mpp"]),
+                meta.get("alignment"),
+            )
+        except FileNotFoundError:
+            raise InputError(f"{path}: no such map cache") from None
+        except (OSError, ValueError, KeyError, TypeError, json.JSONDecodeError) as exc:
+            if isinstance(exc, InputError):
+                raise
+            raise InputError(f"{path}: not a holo map cache ({type(exc).__name__}: {exc})") from None

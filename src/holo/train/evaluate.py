@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import pickle
 import tempfile
 from pathlib import Path
 
@@ -43,7 +44,7 @@ def load_checkpoint(
     try:
         ckpt = torch.load(path, map_location=map_location, weights_only=False)
         saved = OmegaConf.create(ckpt["hyper_parameters"]["cfg"])
-    except (KeyError, RuntimeError, EOFError, OSError) as exc:
+    except (KeyError, TypeError, RuntimeError, EOFError, OSError, pickle.UnpicklingError) as exc:
         raise InputError(f"{path} is not a holo checkpoint: {exc}") from exc
     if cfg is not None:
         a = _flatten({s: OmegaConf.to_container(saved[s]) for s in ARCH_SECTIONS if s in saved})

@@ -1,0 +1,44 @@
+import pytest
+
+from holo.cli.main import main
+from holo.errors import InputError
+from holo.export import export_estimator, onnx_parity
+from holo.train.evaluate import load_checkpoint
+
+pytest.importorskip("onnxruntime")
+
+
+def test_export_cli_and_parity(oracle_checkpoint, tmp_path, capsys):
+    ckpt, _ = oracle_checkpoint
+    out = tmp_path / "est.onnx"
+    assert main(["export", "--checkpoint", str(ckpt), "--onnx", str(out)]) == 0
+    assert out.stat().st_size > 10_000
+    assert "max |diff|" in capsys.readouterr().out
+    module, _ = load_checkpoint(ckpt)
+    diff = onnx_parity(module.model, out, batch=3)  # another batch size than exported: dynamic axis
+    # Max difference in corner output between onnxruntime and PyTorch, in map pixels.
+    assert diff["corners_px"] < 1e-3
+    assert diff["pose"] < 1e-4
+
+
+def test_export_refuses_bad_suffix(oracle_checkpoint, tmp_path):
+    ckpt, _ = oracle_checkpoint
+    module, _ = load_checkpoint(ckpt)
+    with pytest.raises(InputError, match=r"\.onnx"):
+        export_estimator(module.model, tmp_path / "x.txt")
+
+
+def test_missing_and_foreign_checkpoints(tmp_path):
+    with pytest.raises(InputError, match="does not exist"):
+        load_checkpoint(tmp_path / "none.ckpt")
+    bad = tmp_path / "bad.ckpt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(InputError, match="not a holo checkpoint"):
+        load_checkpoint(bad)
+
+
+def test_checkpoint_from_another_config_names_the_keys(oracle_checkpoint):
+    ckpt, cfg = oracle_checkpoint
+    cfg.model.estimator.iterations = 2
+    with pytest.raises(InputError, match=r"model\.estimator\.iterations \(checkpoint 6, config 2\)"):
+        load_checkpoint(ckpt, cfg)

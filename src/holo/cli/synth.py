@@ -1,0 +1,79 @@
+"""``holo synth``: render a synthetic nuScenes dataset from an OSM extract or a procedural city."""
+
+from __future__ import annotations
+
+import argparse
+import re
+from dataclasses import replace
+
+from holo.errors import InputError
+
+
+def _size(text: str) -> tuple[int, int]:
+    m = re.fullmatch(r"\s*(-?\d+)\s*[xX]\s*(-?\d+)\s*", text)
+    if not m:
+        raise argparse.ArgumentTypeError(f"image size '{text}' is not WIDTHxHEIGHT (e.g. 800x450)")
+    w, h = int(m.group(1)), int(m.group(2))
+    if w <= 0 or h <= 0:
+        raise argparse.ArgumentTypeError(f"image size '{text}' must be positive")
+    return w, h
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "synth",
+        help="render a synthetic nuScenes dataset",
+        description="Build a 3D world from an OSM extract (or a procedural city), drive through it with the "
+        "nuScenes camera rig and write a nuScenes dataroot with holo's SD map, splits and semantic sidecars.",
+    )
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--osm", help="OSM extract (.osm, .osm.bz2, .osm.pbf)")
+    src.add_argument("--procedural", action="store_true", help="generate a procedural city instead")
+    p.add_argument("--out", required=True, help="output dataroot (must not exist unless --overwrite)")
+    p.add_argument("--scenes", type=int, default=4, help="number of scenes (default 4)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--image-size", type=_size, default=(800, 450), metavar="WxH", help="default 800x450")
+    p.add_argument("--duration", type=float, default=20.0, help="scene length in seconds (default 20)")
+    p.add_argument("--traffic", type=int, default=6, help="moving cars per scene (default 6)")
+    p.add_argument("--version", default="v1.0-holo", help="nuScenes version folder (default v1.0-holo)")
+    p.add_argument("--conditions", default="day,dusk,night,rain", help="lighting conditions to draw from")
+    p.add_argument("--drift-sigma", type=float, default=2.0, help="SD-map drift std per axis, m (default 2)")
+    p.add_argument("--jitter", type=float, default=0.5, help="SD-map per-node jitter std, m (default 0.5)")
+    p.add_argument("--drop-roads", type=float, default=0.05, help="fraction of roads missing from the SD map")
+    p.add_argument("--drop-buildings", type=float, default=0.1, help="fraction of buildings missing")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing output directory")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from holo.synth.generate import SynthConfig, generate
+    from holo.synth.sdmap import ErrorModel
+    from holo.synth.sources import from_osm, procedural
+    from holo.synth.trajectory import DriveConfig
+
+    out = Path(args.out)
+    if out.exists() and not args.overwrite:
+        raise InputError(f"output directory {out} already exists (pass --overwrite to replace it)")
+    if not args.duration > 0:
+        raise InputError(f"--duration must be positive, got {args.duration}")
+    if args.traffic < 0:
+        raise InputError(f"--traffic must be >= 0, got {args.traffic}")
+    cfg = SynthConfig(
+        scenes=args.scenes,
+        seed=args.seed,
+        image_size=args.image_size,
+        version=args.version,
+        drive=replace(DriveConfig(), duration_s=args.duration),
+        error_model=ErrorModel(drift_sigma_m=args.drift_sigma, jitter_m=args.jitter, drop_roads=args.drop_roads,
+                               drop_buildings=args.drop_buildings),
+        traffic_per_scene=args.traffic,
+        conditions=tuple(c.strip() for c in args.conditions.split(",") if c.strip()),
+    )
+    source = procedural(args.seed) if args.procedural else from_osm(args.osm, args.seed)
+    generate(out, source.world, source.origin, source.location, cfg, overwrite=args.overwrite,
+             world_info=source.info, progress=not args.no_progress)
+    print(f"wrote {cfg.scenes} scenes of {source.location} to {out}")
+    return 0

@@ -20,12 +20,12 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import shapely
 from matplotlib.path import Path as MplPath
+from tqdm import tqdm
 
 from holo.errors import InputError
 from holo.geometry import GridSpec
-from holo.osm.index import MapIndex, tile_footprint
+from holo.osm.index import MapIndex
 from holo.osm.reader import OSMMap
 
 #: Classes a tile can hold, in their default channel order (the map input of HOLO: roads, buildings).
@@ -35,6 +35,9 @@ CLASSES: tuple[str, ...] = ("road", "building")
 SHIFT = 4
 
 _CACHE_VERSION = 2
+
+#: Supersampled pixels rasterized at once while building a cache (bounds its memory).
+STRIP_PIXELS = 1 << 25
 
 
 class OutsideMapWarning(UserWarning):
@@ -114,12 +117,21 @@ def _fill(
 
 
 def _outside(
-    bounds: tuple[float, float, float, float] | None, footprint: shapely.Polygon, pad_m: float
+    bounds: tuple[float, float, float, float] | None,
+    x: float,
+    y: float,
+    yaw: float,
+    grid: GridSpec,
+    pad_m: float,
 ) -> bool:
+    """Whether the tile's footprint (its bounding box, cheaply) misses ``bounds`` grown by ``pad_m``."""
     if bounds is None:
         return True
+    c, s = abs(math.cos(yaw)), abs(math.sin(yaw))
+    half_x = (c * grid.height_m + s * grid.width_m) / 2 + pad_m
+    half_y = (s * grid.height_m + c * grid.width_m) / 2 + pad_m
     xmin, ymin, xmax, ymax = bounds
-    return not footprint.intersects(shapely.box(xmin - pad_m, ymin - pad_m, xmax + pad_m, ymax + pad_m))
+    return x + half_x < xmin or x - half_x > xmax or y + half_y < ymin or y - half_y > ymax
 
 
 def rasterize_tile(
@@ -148,17 +160,19 @@ def _rasterize(
     grid: GridSpec,
     road_width_m: float | None,
     classes: tuple[str, ...],
+    warn: bool = True,
 ) -> np.ndarray:
     _check_width(road_width_m)
     index = source.index if isinstance(source, OSMMap) else source
     out = np.zeros((len(classes), grid.height, grid.width), np.uint8)
     pad = (road_width_m or 0.0) / 2.0
-    if _outside(index.bounds, tile_footprint(x, y, yaw, grid), pad):
-        warnings.warn(
-            f"tile at ({x:.1f}, {y:.1f}) m is entirely outside the map extract {index.bounds}; returning zeros",
-            OutsideMapWarning,
-            stacklevel=2,
-        )
+    if _outside(index.bounds, x, y, yaw, grid, pad):
+        if warn:
+            warnings.warn(
+                f"tile at ({x:.1f}, {y:.1f}) m is entirely outside the map extract {index.bounds}; returning zeros",
+                OutsideMapWarning,
+                stacklevel=3,
+            )
         return out
     road_ids, building_ids = index.query(x, y, yaw, grid, margin_m=pad + grid.mpp)
     for channel, name in enumerate(classes):
@@ -176,7 +190,7 @@ def _rasterize(
     return out
 
 
-def _atomic_write(path: Path, write) -> None:
+def atomic_write(path: Path, write) -> None:
     """Call ``write(file)`` on a temporary file beside ``path``, then move it into place."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -245,22 +259,18 @@ class CityRaster:
             math.ceil((ymax - ymin + 2 * pad) / stored),
         )
         x0, y_top = xmin - pad, ymax + pad
-        grid = GridSpec(height * supersample, width * supersample, stored / supersample)
-        # A north-up raster is the heading-up tile with yaw = +pi/2 centred on the raster centre.
-        fine = _rasterize(
-            index,
-            x0 + width * stored / 2,
-            y_top - height * stored / 2,
-            math.pi / 2,
-            grid,
-            road_width_m or mpp,
-            classes,
-        )
         data = np.empty((height, width, len(classes)), np.uint8)
-        for c in range(len(classes)):
-            fine[c] *= 255
-            data[..., c] = cv2.resize(fine[c], (width, height), interpolation=cv2.INTER_AREA)
-        del fine
+        # Rasterize in horizontal strips so that the supersampled raster never exists in full.
+        rows = max(1, STRIP_PIXELS // (width * supersample * supersample))
+        for r0 in tqdm(range(0, height, rows), desc="rasterizing map", unit=" strips", disable=None):
+            h = min(rows, height - r0)
+            grid = GridSpec(h * supersample, width * supersample, stored / supersample)
+            # A north-up raster is the heading-up tile with yaw = +pi/2.
+            cx, cy = x0 + width * stored / 2, y_top - (r0 + h / 2) * stored
+            fine = _rasterize(index, cx, cy, math.pi / 2, grid, road_width_m or mpp, classes, warn=False)
+            for c in range(len(classes)):
+                fine[c] *= 255
+                data[r0 : r0 + h, :, c] = cv2.resize(fine[c], (width, h), interpolation=cv2.INTER_AREA)
         alignment = {k: v for k, v in vars(index.map.alignment).items() if not k.startswith("_")}
         return cls(data, stored, x0, y_top, classes, road_width_m, mpp, alignment)
 
@@ -297,7 +307,7 @@ class CityRaster:
         return out.view(np.uint8)
 
     def _tile_hwc(self, x: float, y: float, yaw: float, grid: GridSpec) -> np.ndarray:
-        if _outside(self.bounds, tile_footprint(x, y, yaw, grid), 0.0):
+        if _outside(self.bounds, x, y, yaw, grid, 0.0):
             warnings.warn(
                 f"tile at ({x:.1f}, {y:.1f}) m is entirely outside the cached map {self.bounds}; returning zeros",
                 OutsideMapWarning,
@@ -327,7 +337,7 @@ class CityRaster:
             "tile_mpp": self.tile_mpp,
             "alignment": self.alignment,
         }
-        _atomic_write(
+        atomic_write(
             Path(path), lambda f: np.savez_compressed(f, data=self.data, meta=np.array(json.dumps(meta)))
         )
 

@@ -1,0 +1,182 @@
+"""``holo osm``: inspect OSM extracts, draw map tiles, build city-scale tile caches."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from holo.errors import InputError
+from holo.geometry import GridSpec
+from holo.osm import CLASSES, DEFAULT_ROAD_CLASSES, CityRaster, rasterize_tile, read_osm, resolve_origin
+from holo.osm.raster import atomic_write
+
+#: PNG colours (RGB) of the classes, drawn in this order over a white background.
+_COLOURS = {"building": (160, 160, 160), "road": (200, 40, 40)}
+
+
+def _pair(text: str, what: str) -> tuple[float, float]:
+    try:
+        a, b = (float(v) for v in text.split(","))
+    except ValueError:
+        raise InputError(f"{what} must be two comma-separated numbers, got {text!r}") from None
+    if not (math.isfinite(a) and math.isfinite(b)):
+        raise InputError(f"{what} must be finite, got {text!r}")
+    return a, b
+
+
+def _names(text: str) -> tuple[str, ...]:
+    return tuple(v.strip() for v in text.split(",") if v.strip())
+
+
+def _read(args: argparse.Namespace):
+    alignment = None if args.origin is None else resolve_origin(args.origin)
+    if args.offset_m is not None:
+        if alignment is None:
+            raise InputError("--offset-m needs --origin")
+        alignment = alignment.with_offset(_pair(args.offset_m, "--offset-m"))
+    return read_osm(
+        args.file, alignment, road_classes=_names(args.road_classes) if args.road_classes else None
+    )
+
+
+def _info(args: argparse.Namespace) -> int:
+    osm = _read(args)
+    st = osm.stats
+    a = osm.alignment
+    print(f"file:       {args.file} ({Path(args.file).stat().st_size / 1e6:.2f} MB)")
+    print(f"elements:   {st.nodes} nodes, {st.ways} ways, {st.relations} relations")
+    print(
+        f"roads:      {st.roads} ({', '.join(f'{k} {v}' for k, v in sorted(st.roads_by_class.items())) or 'none'})"
+    )
+    print(
+        f"buildings:  {st.buildings} ({st.buildings_from_ways} ways, {st.buildings_from_relations} multipolygons)"
+    )
+    print(
+        f"dropped:    {st.dropped_missing_nodes} ways with missing nodes, {st.dropped_unclosed} unclosed building ways, "
+        f"{st.dropped_incomplete_relations} incomplete multipolygons; skipped {st.skipped_underground} underground"
+    )
+    print(
+        f"origin:     {a.name} (lat {a.lat0:.7f}, lon {a.lon0:.7f}){' UTM zone ' + str(a.utm_zone) if a.utm_zone else ''}"
+    )
+    if osm.bounds is None:
+        print("bbox:       empty")
+    else:
+        xmin, ymin, xmax, ymax = osm.bounds
+        (lon0, lat0), (lon1, lat1) = osm.alignment.unproject(np.array([[xmin, ymin], [xmax, ymax]]))
+        print(
+            f"bbox (m):   x {xmin:.1f} .. {xmax:.1f}, y {ymin:.1f} .. {ymax:.1f} ({xmax - xmin:.0f} x {ymax - ymin:.0f} m)"
+        )
+        print(f"bbox (deg): lat {lat0:.6f} .. {lat1:.6f}, lon {lon0:.6f} .. {lon1:.6f}")
+    print(f"classes:    tile channels {', '.join(CLASSES)}; road classes {', '.join(args.road_classes_used)}")
+    return 0
+
+
+def _grid(args: argparse.Namespace) -> GridSpec:
+    try:
+        return GridSpec.from_extent(args.size_m, args.size_m, args.mpp)
+    except ValueError as exc:
+        raise InputError(f"--size-m {args.size_m} / --mpp {args.mpp}: {exc}") from None
+
+
+def _png(tile: np.ndarray, classes: tuple[str, ...]) -> bytes:
+    rgb = np.full((*tile.shape[1:], 3), 255, np.uint8)
+    for name in ("building", "road"):
+        if name in classes:
+            rgb[tile[classes.index(name)].astype(bool)] = _COLOURS[name]
+    ok, buf = cv2.imencode(".png", rgb[..., ::-1])
+    if not ok:
+        raise InputError("could not encode the PNG")
+    return buf.tobytes()
+
+
+def _rasterize(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    if out.suffix.lower() not in (".npy", ".png"):
+        raise InputError(f"--out {out}: expected a .npy or .png file name")
+    grid = _grid(args)
+    x, y = _pair(args.center, "--center")
+    classes = _names(args.classes)
+    osm = _read(args)
+    tile = rasterize_tile(osm, x, y, math.radians(args.yaw), grid, args.road_width_m, classes)
+    if out.suffix.lower() == ".npy":
+        atomic_write(out, lambda f: np.save(f, tile))
+    else:
+        data = _png(tile, classes)
+        atomic_write(out, lambda f: f.write(data))
+    counts = ", ".join(
+        f"{c} {int(n)} px" for c, n in zip(classes, tile.reshape(len(classes), -1).sum(1), strict=True)
+    )
+    print(f"wrote {out}: [{len(classes)}, {grid.height}, {grid.width}] uint8 ({counts})")
+    return 0
+
+
+def _cache(args: argparse.Namespace) -> int:
+    osm = _read(args)
+    raster = CityRaster.build(osm, args.mpp, args.road_width_m, classes=_names(args.classes))
+    raster.save(args.out)
+    h, w, c = raster.data.shape
+    print(
+        f"wrote {args.out}: {c} x {h} x {w} px at {raster.mpp} m/px, bounds {tuple(round(b, 1) for b in raster.bounds)}"
+    )
+    return 0
+
+
+def _common(p: argparse.ArgumentParser, origin_required: bool) -> None:
+    p.add_argument("file", help="OSM extract (.osm, .osm.bz2, .osm.pbf)")
+    p.add_argument(
+        "--origin",
+        required=origin_required,
+        help="LAT,LON or a built-in city (nuScenes map name or Argoverse 2 city code)"
+        + ("" if origin_required else "; default: the centre of the data"),
+    )
+    p.add_argument("--offset-m", metavar="DX,DY", help="constant offset added after projection, metres")
+    p.add_argument(
+        "--road-classes",
+        metavar="A,B,...",
+        help=f"highway classes kept (default {','.join(DEFAULT_ROAD_CLASSES)})",
+    )
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("osm", help="inspect OSM extracts and rasterize map tiles")
+    sub = parser.add_subparsers(dest="osm_command", metavar="ACTION", required=True)
+
+    info = sub.add_parser("info", help="element counts, bounding box and classes of an OSM file")
+    _common(info, origin_required=False)
+    info.set_defaults(func=lambda a: _info(_with_classes(a)))
+
+    ras = sub.add_parser("rasterize", help="draw one heading-up tile to .npy ([C, H, W] uint8 0/1) or .png")
+    _common(ras, origin_required=True)
+    ras.add_argument(
+        "--center", required=True, metavar="X,Y", help="tile centre in the dataset frame, metres"
+    )
+    ras.add_argument(
+        "--yaw", type=float, default=90.0, help="heading, degrees counter-clockwise from east (90 = north-up)"
+    )
+    ras.add_argument("--size-m", type=float, default=128.0, help="tile side, metres")
+    ras.add_argument("--mpp", type=float, default=0.5, help="metres per pixel")
+    ras.add_argument(
+        "--road-width-m", type=float, default=None, help="road width in metres (default: 1 px lines)"
+    )
+    ras.add_argument("--classes", default=",".join(CLASSES), help="channels, in order")
+    ras.add_argument("--out", required=True, help="output .npy or .png")
+    ras.set_defaults(func=_rasterize)
+
+    cache = sub.add_parser("cache", help="rasterize a whole extract once into a tile cache (.npz)")
+    _common(cache, origin_required=True)
+    cache.add_argument("--mpp", type=float, default=0.5, help="metres per pixel of the tiles to serve")
+    cache.add_argument(
+        "--road-width-m", type=float, default=None, help="road width in metres (default: 1 px)"
+    )
+    cache.add_argument("--classes", default=",".join(CLASSES), help="channels, in order")
+    cache.add_argument("--out", required=True, help="output .npz")
+    cache.set_defaults(func=_cache)
+
+
+def _with_classes(args: argparse.Namespace) -> argparse.Namespace:
+    args.road_classes_used = _names(args.road_classes) if args.road_classes else DEFAULT_ROAD_CLASSES
+    return args

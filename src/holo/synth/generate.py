@@ -124,7 +124,8 @@ def generate(
     parked = world.parked_cars
     if len(parked):
         path = shapely.union_all([shapely.LineString(d.xy).buffer(1.6) for d in drives])
-        parked = parked[~shapely.intersects(car_footprints(parked), path)]
+        shapely.prepare(path)
+        parked = parked[~shapely.intersects(path, car_footprints(parked))]
     renderer = Renderer(world, cams, parked, cfg.seed)
     n_val = min(cfg.scenes - 1, max(1 if cfg.scenes > 1 else 0, round(cfg.val_fraction * cfg.scenes)))
 

@@ -101,6 +101,7 @@ def drive(
         nodes = [nodes[i] for i in np.flatnonzero(np.hypot(*(xy - near).T) < near_radius)] or nodes
     n_key = round(cfg.duration_s * cfg.keyframe_hz) + 1
     inner = world.drivable.buffer(-0.5)
+    shapely.prepare(inner)
     for _ in range(cfg.max_tries):
         a = nodes[rng.integers(len(nodes))]
         nbrs = [b for b in g.neighbors(a) if _allowed(world, a, b)]

@@ -279,6 +279,7 @@ def build_world(
     markings = shapely.intersection(shapely.difference(markings, junctions), drivable.buffer(-0.2))
     kept: list[Building] = []
     clear = drivable.buffer(cfg.sidewalk_width)
+    shapely.prepare(clear)
     for b in buildings:
         poly = shapely.difference(b.polygon, clear).buffer(0)
         parts = [g for g in getattr(poly, "geoms", [poly]) if g.area >= 15.0]
@@ -291,7 +292,9 @@ def build_world(
         kept.append(Building(b.osm_id, geom, max(float(height), cfg.min_building_height), dict(b.tags)))
     built = shapely.union_all([b.polygon for b in kept]) if kept else shapely.Polygon()
     sidewalk = shapely.difference(shapely.difference(drivable.buffer(cfg.sidewalk_width), drivable), built)
+    shapely.prepare(junctions)
+    shapely.prepare(built)
     cars = _parked_cars(roads, widths, junctions, cfg, rng)
     if len(cars):
-        cars = cars[~shapely.intersects(car_footprints(cars), built)]
+        cars = cars[~shapely.intersects(built, car_footprints(cars))]
     return World(roads, kept, widths, drivable, road_polys, junctions, markings, sidewalk, _walls(kept), cars, graph, cfg)

@@ -252,7 +252,8 @@ def read_osm(
     bounds = None
     if len(xy):
         bounds = (*map(float, xy.min(0)), *map(float, xy.max(0)))
-        _check_origin_distance(path, alignment, bounds, max_origin_distance_m)
+        centre = (lonlat.min(0) + lonlat.max(0)) / 2
+        _check_origin_distance(path, alignment, bounds, centre, max_origin_distance_m)
     pieces = iter(np.split(xy, np.cumsum([len(r) for r in rings])[:-1])) if rings else iter(())
 
     roads = [_road(osm_id, tags, next(pieces)) for osm_id, tags in road_meta]
@@ -270,14 +271,18 @@ def read_osm(
 
 
 def _check_origin_distance(
-    path: Path, alignment: Alignment, bounds: tuple[float, float, float, float], limit_m: float
+    path: Path,
+    alignment: Alignment,
+    bounds: tuple[float, float, float, float],
+    centre_lonlat: np.ndarray,
+    limit_m: float,
 ) -> None:
     """Refuse an origin farther than ``limit_m`` from the data's bounding box (offset excluded)."""
     dx, dy = alignment.offset_m
     xmin, ymin, xmax, ymax = bounds[0] - dx, bounds[1] - dy, bounds[2] - dx, bounds[3] - dy
     gap = math.hypot(max(xmin, 0.0, -xmax), max(ymin, 0.0, -ymax))
     if gap > limit_m:
-        lon, lat = alignment.unproject(np.array([(bounds[0] + bounds[2]) / 2, (bounds[1] + bounds[3]) / 2]))
+        lon, lat = centre_lonlat
         raise InputError(
             f"{path}: origin '{alignment.name}' ({alignment.lat0:.6f}, {alignment.lon0:.6f}) is {gap / 1000:.0f} km "
             f"from the data (centred at {lat:.6f}, {lon:.6f}); pick the origin of the city this extract covers"

@@ -1,26 +1,12 @@
-"""Shared fixtures: configs and checkpoints made inside the tests (nothing is downloaded)."""
+"""Session fixtures: a synthetic dataset and checkpoints made inside the tests (nothing is downloaded)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import pytest
-import torch
 
-ROOT = Path(__file__).resolve().parents[1]
-CONFIGS = ROOT / "configs"
-
-
-def save_checkpoint(cfg, path: Path, seed: int = 0) -> Path:
-    """A freshly initialised model saved in the layout of a training checkpoint."""
-    from omegaconf import OmegaConf
-
-    from holo.train.module import HoloModule
-
-    torch.manual_seed(seed)
-    module = HoloModule(cfg)
-    torch.save({"state_dict": module.state_dict(), "hyper_parameters": {"cfg": OmegaConf.to_container(cfg)}}, path)
-    return path
+from holo_testing import CONFIGS, save_checkpoint
 
 
 @pytest.fixture
@@ -29,3 +15,19 @@ def oracle_checkpoint(tmp_path):
 
     cfg = load_config(CONFIGS / "holo_synth_oracle.yaml")
     return save_checkpoint(cfg, tmp_path / "oracle.ckpt"), cfg
+
+
+@pytest.fixture(scope="session")
+def synth_root(tmp_path_factory) -> Path:
+    """A tiny synthetic nuScenes-format dataset (procedural city, 3 short scenes, 160x90 images)."""
+    from holo.synth.generate import SynthConfig, generate
+    from holo.synth.procedural import ProceduralConfig
+    from holo.synth.sources import procedural
+    from holo.synth.trajectory import DriveConfig
+
+    src = procedural(3, ProceduralConfig(blocks=(3, 3)))
+    cfg = SynthConfig(
+        scenes=3, seed=0, image_size=(160, 90), drive=DriveConfig(duration_s=4.0), val_fraction=0.34
+    )
+    out = tmp_path_factory.mktemp("synth") / "root"
+    return generate(out, src.world, src.origin, src.location, cfg, world_info=src.info, progress=False)

@@ -79,6 +79,8 @@ class LocalizationDataset(Dataset):
             raise InputError(f"split '{split}' has no keyframes")
         self.epoch = 0
         self.skipped: list[str] = []
+        # Build the map rasters here, in the main process, so that loader workers inherit them.
+        maps.prepare({f.location for f in self.frames}, bev_grid, map_grid, cfg.bev_target)
 
     def set_epoch(self, epoch: int) -> None:
         """Training randomness depends on (seed, epoch, index): a resumed run sees the same samples."""

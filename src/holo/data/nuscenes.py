@@ -14,6 +14,7 @@ from functools import cached_property
 from pathlib import Path
 
 import numpy as np
+import shapely
 from pyquaternion import Quaternion
 
 from holo.data.frames import CameraFrame, Frame, LocationMaps
@@ -150,13 +151,13 @@ class NuScenesAdapter:
         """Drivable-area polygons of the HD map expansion, in the map (= ENU) frame."""
         if not (self.dataroot / "maps" / "expansion" / f"{location}.json").is_file():
             return []
-        from nuscenes.map_expansion.map_api import NuScenesMap
+        from holo.synth.devkit import open_map
 
-        nmap = NuScenesMap(dataroot=str(self.dataroot), map_name=location)
+        nmap = open_map(self.dataroot, location)
         polys = []
         for rec in nmap.drivable_area:
             for ptoken in rec["polygon_tokens"]:
-                poly = nmap.extract_polygon(ptoken)
-                if poly.is_valid and not poly.is_empty:
-                    polys.append(poly)
+                # Map polygons may touch themselves; repair rather than drop them.
+                geom = shapely.make_valid(nmap.extract_polygon(ptoken))
+                polys.extend(g for g in shapely.get_parts(geom) if isinstance(g, shapely.Polygon) and not g.is_empty)
         return polys

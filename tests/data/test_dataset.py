@@ -1,0 +1,163 @@
+"""The data layer on a tiny synthetic nuScenes-format dataset generated for the test session."""
+
+import math
+import shutil
+
+import cv2
+import numpy as np
+import pytest
+import torch
+from pyquaternion import Quaternion
+from torch.utils.data import DataLoader
+
+from holo.config import grids
+from holo.data.datamodule import build_dataset
+from holo.data.dataset import collate
+from holo.errors import InputError
+from holo.synth.world import CLASSES
+from holo.viz.common import denormalize
+from holo_testing import synth_config
+
+
+@pytest.fixture(scope="module")
+def val_set(synth_root):
+    return build_dataset(synth_config(synth_root), "val", train=False)
+
+
+def test_shapes_and_dtypes(val_set, synth_root):
+    cfg = synth_config(synth_root)
+    bev, tile = grids(cfg)
+    s = val_set[0]
+    h, w = cfg.data.image_size
+    assert s["images"].shape == (6, 3, h, w) and s["images"].dtype == torch.float32
+    assert (
+        s["intrinsics"].shape == (6, 3, 3)
+        and s["post_rot"].shape == (6, 3, 3)
+        and s["post_trans"].shape == (6, 3)
+    )
+    assert s["map"].shape == (2, tile.height, tile.width) and s["map_target"].shape == s["map"].shape
+    assert s["bev_target"].shape == (2, bev.height, bev.width)
+    assert set(torch.unique(s["map"]).tolist()) <= {0.0, 1.0}
+    assert (
+        s["pose_gt"].dtype == torch.float64 and s["H_gt"].shape == (3, 3) and s["corners_gt"].shape == (4, 2)
+    )
+    train = build_dataset(cfg, "train", train=True)
+    assert train[0]["images"].shape[0] == 5  # a random 5 of the 6 cameras in training
+
+
+def test_gt_in_tile_frame_matches_the_devkit(val_set, synth_root):
+    from nuscenes.nuscenes import NuScenes
+
+    nusc = NuScenes("v1.0-holo", str(synth_root), verbose=False)
+    for i in (0, len(val_set) - 1):
+        s = val_set[i]
+        sd = nusc.get("sample_data", nusc.get("sample", s["token"])["data"]["CAM_FRONT"])
+        ep = nusc.get("ego_pose", sd["ego_pose_token"])
+        yaw = Quaternion(ep["rotation"]).yaw_pitch_roll[0]
+        px, py, pyaw = s["pose_prior"].tolist()
+        dx, dy = ep["translation"][0] - px, ep["translation"][1] - py
+        expected = [
+            math.cos(pyaw) * dx + math.sin(pyaw) * dy,
+            -math.sin(pyaw) * dx + math.cos(pyaw) * dy,
+            math.remainder(yaw - pyaw, 2 * math.pi),
+        ]
+        np.testing.assert_allclose(s["pose_gt_tile"].double().numpy(), expected, atol=1e-4)
+        d = np.hypot(*(np.array(s["pose_prior"][:2]) - np.array(ep["translation"][:2])))
+        assert d <= 30 * math.sqrt(2) + 1e-6
+
+
+@pytest.mark.parametrize("bev_target", ["hd_drivable", "osm_road"])
+def test_bev_road_target_under_the_ego(synth_root, bev_target):
+    ds = build_dataset(synth_config(synth_root, bev_target=bev_target), "val", train=False)
+    hits = []
+    for i in range(0, len(ds), 3):
+        t = ds[i]["bev_target"][0]
+        h, w = t.shape
+        hits.append(t[h // 2 - 2 : h // 2 + 2, w // 2 - 2 : w // 2 + 2].max().item())
+    assert np.mean(hits) >= 0.9
+
+
+def test_validation_priors_fixed_across_loads_and_workers(synth_root, val_set):
+    other = build_dataset(synth_config(synth_root), "val", train=False)
+    a = torch.stack([val_set[i]["pose_prior"] for i in range(len(val_set))])
+    b = torch.stack([other[i]["pose_prior"] for i in range(len(other))])
+    assert torch.equal(a, b)
+    loader = DataLoader(other, batch_size=3, num_workers=2, collate_fn=collate)
+    c = torch.cat([batch["pose_prior"] for batch in loader])
+    assert torch.equal(a, c)
+    train = build_dataset(synth_config(synth_root), "val", train=True)
+    assert not torch.equal(train[0]["pose_prior"], a[0])  # training draws its own noise
+
+
+def _project(points_ego, cam_rot, cam_trans, k):
+    pc = (points_ego - cam_trans) @ cam_rot  # ego -> camera: R^T (p - t)
+    uvw = pc @ k.T
+    return uvw[:, :2] / uvw[:, 2:], pc[:, 2]
+
+
+def test_augmentation_is_consistent_with_the_projection(synth_root):
+    """Road points projected with the devkit calibration and post_rot/post_trans land on road pixels
+    of the semantic sidecar, and the augmented image shows there what the original image shows."""
+    from nuscenes.nuscenes import NuScenes
+
+    cfg = synth_config(synth_root)
+    ds = build_dataset(cfg, "train", train=True)
+    nusc = NuScenes("v1.0-holo", str(synth_root), verbose=False)
+    road_ids = {CLASSES["road"], CLASSES["lane_marking"]}
+    on_road, colour_err = [], []
+    rng = np.random.default_rng(0)
+    for index in range(0, len(ds), 4):
+        s = ds[index]
+        frame = ds.frames[index]
+        # Ground points around the ego, on the road centre line under it.
+        pts = np.c_[rng.uniform(-6, 6, 200), rng.uniform(-1.0, 1.0, 200), np.zeros(200)]
+        for ci in range(s["images"].shape[0]):
+            # Which of the frame's cameras this is (training keeps a random 5 of 6).
+            cam = next(
+                c
+                for c in frame.cameras
+                if np.allclose(c.sensor2ego_trans, s["sensor2ego_trans"][ci], atol=1e-5)
+            )
+            name = cam.name
+            uv, depth = _project(pts, cam.sensor2ego_rot, cam.sensor2ego_trans, cam.intrinsics)
+            sd_token = nusc.get("sample", frame.token)["data"][name]
+            sem = cv2.imread(
+                str(synth_root / "holo" / "semantic" / name / f"{sd_token}.png"), cv2.IMREAD_UNCHANGED
+            )
+            orig = cv2.cvtColor(cv2.imread(str(cam.image_path)), cv2.COLOR_BGR2RGB).astype(float) / 255
+            aug = denormalize(s["images"][ci])
+            uv_aug = (
+                uv @ s["post_rot"][ci, :2, :2].double().numpy().T + s["post_trans"][ci, :2].double().numpy()
+            )
+            h, w = sem.shape[:2]
+            ha, wa = aug.shape[:2]
+            ok = (depth > 1) & (uv[:, 0] > 2) & (uv[:, 0] < w - 2) & (uv[:, 1] > 2) & (uv[:, 1] < h - 2)
+            ok &= (uv_aug[:, 0] > 2) & (uv_aug[:, 0] < wa - 2) & (uv_aug[:, 1] > 2) & (uv_aug[:, 1] < ha - 2)
+            for (u, v), (ua, va) in zip(uv[ok], uv_aug[ok], strict=True):
+                label = sem[int(v), int(u)]
+                if label == CLASSES["car"]:
+                    continue  # traffic may stand on the road
+                on_road.append(label in road_ids)
+                colour_err.append(np.abs(aug[int(va), int(ua)] - orig[int(v), int(u)]).mean())
+    assert len(on_road) > 50
+    assert np.mean(on_road) >= 0.9
+    assert np.median(colour_err) < 0.08
+
+
+def test_bad_input(synth_root, tmp_path):
+    with pytest.raises(InputError, match="unknown split 'tset'"):
+        build_dataset(synth_config(synth_root), "tset", train=False)
+    broken = tmp_path / "broken"
+    shutil.copytree(synth_root, broken, ignore=shutil.ignore_patterns("cache"))
+    ds = build_dataset(synth_config(broken), "val", train=False)
+    victim = ds.frames[1].cameras[2].image_path
+    victim.write_bytes(b"not a jpeg")
+    with pytest.raises(InputError, match=str(victim.name)):
+        ds[1]
+    skipping = build_dataset(synth_config(broken, on_error="skip"), "val", train=False)
+    batch = collate([skipping[0], skipping[1], skipping[2]])
+    assert batch["n_skipped"] == 1 and batch["pose_gt"].shape[0] == 2
+    assert skipping.skipped == [ds.frames[1].token]
+    (broken / "holo" / "sdmap").rename(broken / "holo" / "sdmap-gone")
+    with pytest.raises(InputError, match="no OSM coverage"):
+        build_dataset(synth_config(broken), "val", train=False)[0]

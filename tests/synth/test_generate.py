@@ -1,0 +1,133 @@
+"""Reproducibility, bad input and interrupted runs of dataset generation and the ``holo synth`` CLI."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+
+import numpy as np
+import osmium
+import pytest
+
+from conftest import SMALL_CITY, small_config
+from holo.cli.main import main
+from holo.errors import InputError
+from holo.synth import generate as gen_mod
+from holo.synth.generate import SynthConfig, generate
+from holo.synth.sources import procedural
+from holo.synth.trajectory import DriveConfig
+
+
+def _tree(root) -> dict[str, str]:
+    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(root.rglob("*"))
+            if p.is_file()}
+
+
+def _tiny(seed: int) -> SynthConfig:
+    return small_config(scenes=1, seed=seed, image_size=(96, 54), drive=DriveConfig(duration_s=2.0))
+
+
+@pytest.fixture(scope="module")
+def city():
+    return procedural(11, SMALL_CITY)
+
+
+def test_same_seed_same_bytes_different_seed_different_scenes(tmp_path, city):
+    a, b, c = tmp_path / "a", tmp_path / "b", tmp_path / "c"
+    for out, seed in ((a, 1), (b, 1), (c, 2)):
+        generate(out, city.world, city.origin, city.location, _tiny(seed), progress=False)
+    ta, tb, tc = _tree(a), _tree(b), _tree(c)
+    assert ta == tb
+    poses = [json.loads((d / "v1.0-holo" / "ego_pose.json").read_text()) for d in (a, c)]
+    xa = np.array([p["translation"] for p in poses[0]])
+    xc = np.array([p["translation"] for p in poses[1]])
+    assert not np.allclose(xa, xc)
+    assert ta.keys() != tc.keys()
+
+
+def test_existing_output_is_refused_unless_overwrite(tmp_path, city):
+    out = tmp_path / "ds"
+    out.mkdir()
+    (out / "keep.txt").write_text("x")
+    with pytest.raises(InputError, match="already exists"):
+        generate(out, city.world, city.origin, city.location, _tiny(1), progress=False)
+    assert (out / "keep.txt").exists()
+    generate(out, city.world, city.origin, city.location, _tiny(1), overwrite=True, progress=False)
+    assert not (out / "keep.txt").exists() and (out / "holo" / "meta.json").is_file()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_interrupted_run_leaves_no_dataset(tmp_path, city, monkeypatch):
+    calls = {"n": 0}
+    real = gen_mod.Renderer.render
+
+    def flaky(self, *args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise KeyboardInterrupt
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(gen_mod.Renderer, "render", flaky)
+    out = tmp_path / "ds"
+    with pytest.raises(KeyboardInterrupt):
+        generate(out, city.world, city.origin, city.location, _tiny(1), progress=False)
+    assert not out.exists()
+    assert list(tmp_path.iterdir()) == []
+    # An interrupted --overwrite keeps the previous dataset untouched.
+    monkeypatch.setattr(gen_mod.Renderer, "render", real)
+    generate(out, city.world, city.origin, city.location, _tiny(1), progress=False)
+    before = _tree(out)
+    calls["n"] = 0
+    monkeypatch.setattr(gen_mod.Renderer, "render", flaky)
+    with pytest.raises(KeyboardInterrupt):
+        generate(out, city.world, city.origin, city.location, _tiny(2), overwrite=True, progress=False)
+    assert _tree(out) == before
+    assert [p.name for p in tmp_path.iterdir()] == ["ds"]
+
+
+@pytest.mark.parametrize("size", [(0, 90), (160, -1)])
+def test_non_positive_image_size_is_refused(size):
+    with pytest.raises(InputError, match="image size"):
+        SynthConfig(image_size=size)
+
+
+def test_cli_rejects_bad_image_size(tmp_path, capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["synth", "--procedural", "--out", str(tmp_path / "x"), "--image-size", "0x90"])
+    assert e.value.code == 2
+    assert "image size '0x90' must be positive" in capsys.readouterr().err
+
+
+def test_cli_refuses_existing_output(tmp_path, capsys):
+    assert main(["synth", "--procedural", "--out", str(tmp_path)]) == 1
+    assert "already exists" in capsys.readouterr().err
+
+
+def _write_osm(path, with_road: bool) -> None:
+    with osmium.SimpleWriter(str(path)) as w:
+        pts = [(24.9400, 60.1700), (24.9410, 60.1700), (24.9410, 60.1705), (24.9400, 60.1705)]
+        for i, (lon, lat) in enumerate(pts, start=1):
+            w.add_node(osmium.osm.mutable.Node(id=i, location=(lon, lat), version=1))
+        w.add_way(osmium.osm.mutable.Way(id=1, nodes=[1, 2, 3, 4, 1], tags={"building": "yes"}, version=1))
+        w.add_way(osmium.osm.mutable.Way(id=2, nodes=[1, 2], tags={"highway": "footway"}, version=1))
+        if with_road:
+            w.add_way(osmium.osm.mutable.Way(id=3, nodes=[2, 3], tags={"highway": "residential"}, version=1))
+
+
+def test_cli_osm_without_drivable_roads(tmp_path, capsys):
+    osm = tmp_path / "paths.osm"
+    _write_osm(osm, with_road=False)
+    out = tmp_path / "ds"
+    assert main(["synth", "--osm", str(osm), "--out", str(out), "--scenes", "1", "--no-progress"]) == 1
+    assert "no drivable roads" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_cli_procedural_end_to_end(tmp_path, capsys):
+    out = tmp_path / "ds"
+    code = main(["synth", "--procedural", "--out", str(out), "--scenes", "1", "--seed", "4", "--image-size",
+                 "64x36", "--duration", "1", "--traffic", "1", "--no-progress"])
+    assert code == 0
+    meta = json.loads((out / "holo" / "meta.json").read_text())
+    assert meta["seed"] == 4 and meta["settings"]["image_size"] == [64, 36]
+    assert len(list((out / "samples" / "CAM_FRONT").glob("*.jpg"))) == 3

@@ -85,8 +85,8 @@ def _fill(
 
     cv2.fillPoly rounds span ends to the nearest pixel and fills inclusively, so it grows shapes by up
     to half a pixel (IoU ~0.9 against exact centre sampling for 10 px wide roads). Its fill is used as
-    a superset: pixels whose 8 neighbours are all filled are inside; only the remaining boundary band
-    is decided exactly, by point-in-polygon tests (matplotlib) of the pixel centres.
+    a near-superset: pixels whose 8 neighbours are all filled are inside; only the boundary band
+    around the fill is decided exactly, by point-in-polygon tests (matplotlib) of the pixel centres.
     """
     counts = [len(r) for r in element_rings]
     rings_px = _to_px([ring for rings in element_rings for ring in rings], x, y, yaw, grid)
@@ -106,7 +106,8 @@ def _fill(
         offset = np.array([u0, v0])
         cv2.fillPoly(local, [_fixed_point(r - offset) for r in rings], 1, cv2.LINE_8, SHIFT)
         inside = cv2.erode(local, kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0).astype(bool)
-        band_v, band_u = np.nonzero(local.astype(bool) & ~inside)
+        # Dilated too: vertices rounded to 1/16 px can leave a centre just inside the polygon unfilled.
+        band_v, band_u = np.nonzero(cv2.dilate(local, kernel).astype(bool) & ~inside)
         if len(band_u):
             centres = np.stack([band_u + 0.5, band_v + 0.5], -1) + offset
             hit = np.zeros(len(centres), bool)

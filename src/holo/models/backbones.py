@@ -37,11 +37,15 @@ def load_state_dict_file(module: nn.Module, path: str | Path, what: str) -> list
         if isinstance(state, dict) and isinstance(state.get(key), dict):
             state = state[key]
     if not isinstance(state, dict):
-        raise InputError(f"{what} weights file {str(path)!r} holds a {type(state).__name__}, not a state dict")
+        raise InputError(
+            f"{what} weights file {str(path)!r} holds a {type(state).__name__}, not a state dict"
+        )
     own = module.state_dict()
     matched = {k: v for k, v in state.items() if k in own and tuple(v.shape) == tuple(own[k].shape)}
     if not matched:
-        raise InputError(f"{what} weights file {str(path)!r} has no tensor matching the model's names and shapes")
+        raise InputError(
+            f"{what} weights file {str(path)!r} has no tensor matching the model's names and shapes"
+        )
     module.load_state_dict(matched, strict=False)
     return sorted(set(state) - set(matched))
 
@@ -57,7 +61,9 @@ class BasicBlock(nn.Module):
         self.bn2 = nn.BatchNorm2d(out_ch)
         self.shortcut: nn.Module = nn.Identity()
         if stride != 1 or in_ch != out_ch:
-            self.shortcut = nn.Sequential(nn.Conv2d(in_ch, out_ch, 1, stride, bias=False), nn.BatchNorm2d(out_ch))
+            self.shortcut = nn.Sequential(
+                nn.Conv2d(in_ch, out_ch, 1, stride, bias=False), nn.BatchNorm2d(out_ch)
+            )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         y = F.relu(self.bn1(self.conv1(x)), inplace=True)
@@ -73,7 +79,9 @@ def resnet_layer(in_ch: int, out_ch: int, blocks: int = 2, stride: int = 1) -> n
 
 def conv_bn_relu(in_ch: int, out_ch: int, kernel: int = 3, stride: int = 1) -> nn.Sequential:
     return nn.Sequential(
-        nn.Conv2d(in_ch, out_ch, kernel, stride, kernel // 2, bias=False), nn.BatchNorm2d(out_ch), nn.ReLU(inplace=True)
+        nn.Conv2d(in_ch, out_ch, kernel, stride, kernel // 2, bias=False),
+        nn.BatchNorm2d(out_ch),
+        nn.ReLU(inplace=True),
     )
 
 
@@ -85,7 +93,9 @@ class ImageBackbone(nn.Module):
     receive no gradient). Weights load from a local efficientnet-pytorch checkpoint file.
     """
 
-    def __init__(self, name: str = "efficientnet-b0", out_channels: int = 512, weights: str | None = None) -> None:
+    def __init__(
+        self, name: str = "efficientnet-b0", out_channels: int = 512, weights: str | None = None
+    ) -> None:
         super().__init__()
         if name not in BACKBONES:
             raise InputError(f"model.image_backbone.name {name!r} is not one of {list(BACKBONES)}")
@@ -94,12 +104,16 @@ class ImageBackbone(nn.Module):
             load_state_dict_file(self.net, weights, "model.image_backbone")
         for unused in ("_conv_head", "_bn1", "_avg_pooling", "_dropout", "_fc"):
             delattr(self.net, unused)
-        strides = [max(torch.atleast_1d(torch.tensor(b._block_args.stride)).tolist()) for b in self.net._blocks]
+        strides = [
+            max(torch.atleast_1d(torch.tensor(b._block_args.stride)).tolist()) for b in self.net._blocks
+        ]
         # The stride-16 feature is the output of the block before the last downsampling block.
         self.split = max(i for i, s in enumerate(strides) if s > 1) - 1
         c16 = self.net._blocks[self.split]._block_args.output_filters
         c32 = self.net._blocks[-1]._block_args.output_filters
-        self.fuse = nn.Sequential(conv_bn_relu(c16 + c32, out_channels), conv_bn_relu(out_channels, out_channels))
+        self.fuse = nn.Sequential(
+            conv_bn_relu(c16 + c32, out_channels), conv_bn_relu(out_channels, out_channels)
+        )
         self.out_channels = out_channels
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:

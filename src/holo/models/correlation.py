@@ -76,6 +76,8 @@ def lookup(pyramid: list[torch.Tensor], coords: torch.Tensor, radius: int) -> to
         centre = coords.reshape(b * hb * wb, 1, 1, 2) / 2**level
         pts = centre + offsets
         norm = torch.stack([2 * pts[..., 0] / w - 1, 2 * pts[..., 1] / h - 1], -1)
-        sampled = F.grid_sample(corr, norm.to(corr.dtype), mode="bilinear", padding_mode="zeros", align_corners=False)
+        sampled = F.grid_sample(
+            corr, norm.to(corr.dtype), mode="bilinear", padding_mode="zeros", align_corners=False
+        )
         out.append(sampled.view(b, hb, wb, -1))
     return torch.cat(out, -1).permute(0, 3, 1, 2)

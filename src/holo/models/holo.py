@@ -27,7 +27,13 @@ MODEL_NAMES = ("holo", "holo_ca")
 class HOLO(nn.Module):
     """BEV perception + map encoder + pose estimator; ``forward(batch)`` -> the output dict of docs/model.md."""
 
-    def __init__(self, bev: BEVPerception, map_encoder: MapEncoder, estimator: nn.Module, grids: tuple[GridSpec, GridSpec]):
+    def __init__(
+        self,
+        bev: BEVPerception,
+        map_encoder: MapEncoder,
+        estimator: nn.Module,
+        grids: tuple[GridSpec, GridSpec],
+    ):
         super().__init__()
         self.bev, self.map_encoder, self.estimator = bev, map_encoder, estimator
         self.bev_grid, self.map_grid = grids
@@ -36,7 +42,9 @@ class HOLO(nn.Module):
         m = batch.get("map")
         if m is None or m.dim() != 4 or tuple(m.shape[-2:]) != (self.map_grid.height, self.map_grid.width):
             got = None if m is None else tuple(m.shape)
-            raise InputError(f"batch['map'] must be [B, 2, {self.map_grid.height}, {self.map_grid.width}], got {got}")
+            raise InputError(
+                f"batch['map'] must be [B, 2, {self.map_grid.height}, {self.map_grid.width}], got {got}"
+            )
         if self.bev.mode == "oracle":
             t = batch.get("bev_target")
             if t is None or tuple(t.shape[-2:]) != (self.bev_grid.height, self.bev_grid.width):

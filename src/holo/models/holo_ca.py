@@ -97,7 +97,9 @@ class CrossAttentionEstimator(nn.Module):
     ) -> None:
         super().__init__()
         if iterations < 1 or (iterations > 1 and not warp):
-            raise ValueError(f"HOLO-CA needs iterations >= 1, and warp for more than one (got {iterations}, {warp})")
+            raise ValueError(
+                f"HOLO-CA needs iterations >= 1, and warp for more than one (got {iterations}, {warp})"
+            )
         self.bev, self.map_grid, self.iterations = bev, map_grid, iterations
         self.bev_tok, self.map_tok = bev.scaled(patch), map_grid.scaled(patch)
         self.embed_bev = nn.Conv2d(feature_dim, embed_dim, patch, patch)
@@ -105,14 +107,20 @@ class CrossAttentionEstimator(nn.Module):
         self.compress = nn.Linear(embed_dim, token_dim)
         self.layers = nn.ModuleList(FusionLayer(token_dim, heads) for _ in range(layers))
         extent = max(bev.height_m, bev.width_m, map_grid.height_m, map_grid.width_m)
-        self.register_buffer("pos_bev", metric_position_encoding(self.bev_tok, token_dim, extent), persistent=False)
-        self.register_buffer("pos_map", metric_position_encoding(self.map_tok, token_dim, extent), persistent=False)
+        self.register_buffer(
+            "pos_bev", metric_position_encoding(self.bev_tok, token_dim, extent), persistent=False
+        )
+        self.register_buffer(
+            "pos_map", metric_position_encoding(self.map_tok, token_dim, extent), persistent=False
+        )
         hw = (self.bev_tok.height, self.bev_tok.width)
         if head == "homography":
             unit = map_grid.width / self.map_tok.width
             self.head: nn.Module = HomographyHead(2 * token_dim, decoder_width, hw, bev, map_grid, unit)
         elif head == "pose":
-            self.head = PoseHead(2 * token_dim, decoder_width, hw, bev, map_grid, translation_scale_m, yaw_scale_rad)
+            self.head = PoseHead(
+                2 * token_dim, decoder_width, hw, bev, map_grid, translation_scale_m, yaw_scale_rad
+            )
         else:
             raise ValueError(f"model.estimator.head must be 'homography' or 'pose', got {head!r}")
 

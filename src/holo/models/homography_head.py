@@ -40,8 +40,9 @@ def float32_region(ref: torch.Tensor) -> torch.autocast:
 def prior_state(bev: GridSpec, map_grid: GridSpec, batch: int, device: torch.device) -> PoseState:
     """The initial estimate: the prior itself (identity relative pose)."""
     rel = SE2.identity(batch, dtype=torch.float32).to(device)
-    h = relative_pose_to_homography(rel, bev, map_grid)
-    corners = homography_to_corners(h, bev.corners_px(device=device))
+    with float32_region(rel.data):
+        h = relative_pose_to_homography(rel, bev, map_grid)
+        corners = homography_to_corners(h, bev.corners_px(device=device))
     return PoseState(h, corners, rel.data, torch.ones(batch, dtype=torch.bool, device=device))
 
 
@@ -54,13 +55,27 @@ class CorrelationDecoder(nn.Module):
     """
 
     def __init__(
-        self, in_channels: int, width: int, grid_hw: tuple[int, int], out_channels: int, out_size: tuple[int, int]
+        self,
+        in_channels: int,
+        width: int,
+        grid_hw: tuple[int, int],
+        out_channels: int,
+        out_size: tuple[int, int],
     ) -> None:
         super().__init__()
         stages = max(0, math.floor(math.log2(min(grid_hw) / 2)))
-        layers: list[nn.Module] = [nn.Conv2d(in_channels, width, 1), nn.GroupNorm(8, width), nn.ReLU(inplace=True)]
+        layers: list[nn.Module] = [
+            nn.Conv2d(in_channels, width, 1),
+            nn.GroupNorm(8, width),
+            nn.ReLU(inplace=True),
+        ]
         for _ in range(stages):
-            layers += [nn.MaxPool2d(2), nn.Conv2d(width, width, 3, padding=1), nn.GroupNorm(8, width), nn.ReLU(True)]
+            layers += [
+                nn.MaxPool2d(2),
+                nn.Conv2d(width, width, 3, padding=1),
+                nn.GroupNorm(8, width),
+                nn.ReLU(True),
+            ]
         layers += [nn.AdaptiveAvgPool2d(out_size), nn.Conv2d(width, out_channels, 1)]
         self.net = nn.Sequential(*layers)
 
@@ -77,7 +92,13 @@ class HomographyHead(nn.Module):
     """
 
     def __init__(
-        self, in_channels: int, width: int, grid_hw: tuple[int, int], bev: GridSpec, map_grid: GridSpec, unit_px: float
+        self,
+        in_channels: int,
+        width: int,
+        grid_hw: tuple[int, int],
+        bev: GridSpec,
+        map_grid: GridSpec,
+        unit_px: float,
     ) -> None:
         super().__init__()
         self.bev, self.map_grid, self.unit_px = bev, map_grid, unit_px

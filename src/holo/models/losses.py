@@ -37,18 +37,30 @@ class HoloLoss(nn.Module):
     ) -> None:
         super().__init__()
         if translation_norm not in TRANSLATION_NORMS:
-            raise ValueError(f"loss.translation_norm must be one of {TRANSLATION_NORMS}, got {translation_norm!r}")
-        self.lambda_sem, self.lambda_trans, self.lambda_ori, self.gamma = lambda_sem, lambda_trans, lambda_ori, gamma
+            raise ValueError(
+                f"loss.translation_norm must be one of {TRANSLATION_NORMS}, got {translation_norm!r}"
+            )
+        self.lambda_sem, self.lambda_trans, self.lambda_ori, self.gamma = (
+            lambda_sem,
+            lambda_trans,
+            lambda_ori,
+            gamma,
+        )
         self.translation_norm = translation_norm
         self.register_buffer("pos_weight", torch.tensor(float(pos_weight)), persistent=False)
 
     def bce(self, logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
         return F.binary_cross_entropy_with_logits(logits.float(), target.float(), pos_weight=self.pos_weight)
 
-    def forward(self, out: dict[str, Any], batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    def forward(
+        self, out: dict[str, Any], batch: dict[str, torch.Tensor]
+    ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         gt = batch["pose_gt_tile"].float()
         terms: dict[str, torch.Tensor] = {}
-        bce_bev, bce_map = self.bce(out["bev_logits"], batch["bev_target"]), self.bce(out["map_logits"], batch["map_target"])
+        bce_bev, bce_map = (
+            self.bce(out["bev_logits"], batch["bev_target"]),
+            self.bce(out["map_logits"], batch["map_target"]),
+        )
         total = self.lambda_sem * (bce_bev + bce_map)
         terms["bce_bev"], terms["bce_map"] = bce_bev, bce_map
         n = len(out["pose_tile"])

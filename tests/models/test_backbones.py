@@ -1,0 +1,46 @@
+import pytest
+import torch
+from efficientnet_pytorch import EfficientNet
+
+from holo.errors import InputError
+from holo.models.backbones import BasicBlock, ImageBackbone, load_state_dict_file
+
+
+def test_image_backbone_gives_stride_16_features():
+    net = ImageBackbone("efficientnet-b0", 32)
+    assert net(torch.randn(2, 3, 64, 176)).shape == (2, 32, 4, 11)
+
+
+def test_backbone_weights_load_from_a_local_efficientnet_checkpoint(tmp_path):
+    ref = EfficientNet.from_name("efficientnet-b0")
+    path = tmp_path / "b0.pth"
+    torch.save(ref.state_dict(), path)
+    net = ImageBackbone("efficientnet-b0", 16, weights=str(path))
+    torch.testing.assert_close(net.net._conv_stem.weight, ref._conv_stem.weight)
+    torch.testing.assert_close(
+        net.net._blocks[7]._depthwise_conv.weight, ref._blocks[7]._depthwise_conv.weight
+    )
+
+
+def test_weight_loading_reports_skipped_entries_and_rejects_wrong_files(tmp_path):
+    block = BasicBlock(4, 4)
+    state = {k: torch.full_like(v, 0.5) for k, v in block.state_dict().items()}
+    state["extra.weight"] = torch.zeros(3)
+    state["conv1.weight"] = torch.zeros(1, 1, 1, 1)  # wrong shape: skipped, not loaded
+    torch.save({"state_dict": state}, tmp_path / "w.pt")
+    skipped = load_state_dict_file(block, tmp_path / "w.pt", "test")
+    assert skipped == ["conv1.weight", "extra.weight"]
+    assert (block.conv2.weight == 0.5).all() and not (block.conv1.weight == 0).all()
+    torch.save({"foo": torch.zeros(2)}, tmp_path / "other.pt")
+    with pytest.raises(InputError, match="no tensor matching"):
+        load_state_dict_file(block, tmp_path / "other.pt", "test")
+    with pytest.raises(InputError, match="does not exist"):
+        load_state_dict_file(block, tmp_path / "missing.pt", "test")
+    (tmp_path / "junk.pt").write_text("not a checkpoint")
+    with pytest.raises(InputError, match="not a torch state dict"):
+        load_state_dict_file(block, tmp_path / "junk.pt", "test")
+
+
+def test_unknown_backbone_is_a_clear_error():
+    with pytest.raises(InputError, match="efficientnet-b7"):
+        ImageBackbone("efficientnet-b7")

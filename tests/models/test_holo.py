@@ -1,0 +1,176 @@
+import math
+from pathlib import Path
+
+import pytest
+import torch
+from efficientnet_pytorch import EfficientNet
+from model_batches import CONFIGS, load_config, make_batch
+
+from holo.errors import InputError
+from holo.geometry import dlt
+from holo.models import build_loss, build_model
+from holo.models.config import grids_from_config
+
+ALL_CONFIGS = sorted(p.name for p in CONFIGS.glob("*.yaml"))
+#: A small HOLO-CA on the CPU grids, two warped iterations.
+CA_SMALL = {
+    "model.name": "holo_ca",
+    "model.ca": {"patch": 4, "embed_dim": 32, "token_dim": 16, "layers": 1, "heads": 2, "warp": True},
+    "model.estimator.iterations": 2,
+}
+#: Non-square, cross-resolution grids: BEV 128 x 64 px at 0.5 m/px, map 96 x 128 px at 1 m/px.
+NON_SQUARE = {
+    "grid.bev": {"height_m": 64.0, "width_m": 32.0, "mpp": 0.5},
+    "grid.map": {"height_m": 96.0, "width_m": 128.0, "mpp": 1.0},
+}
+
+
+def check_outputs(cfg, out, b: int) -> None:
+    bev, map_grid = grids_from_config(cfg)
+    n = int(cfg.model.estimator.iterations)
+    for key, shape in (
+        ("pose_tile", (b, 3)),
+        ("homography", (b, 3, 3)),
+        ("corners", (b, 4, 2)),
+        ("valid", (b,)),
+    ):
+        assert len(out[key]) == n and all(t.shape == shape for t in out[key]), key
+        assert all(torch.isfinite(t).all() for t in out[key] if t.is_floating_point()), key
+    assert out["bev_logits"].shape == (b, 2, bev.height, bev.width)
+    assert out["map_logits"].shape == (b, 2, map_grid.height, map_grid.width)
+
+
+@pytest.mark.parametrize("name", ALL_CONFIGS)
+def test_every_config_builds_and_follows_the_output_contract(name):
+    cfg = load_config(name)
+    model = build_model(cfg).eval()
+    batch = make_batch(cfg, batch=1)
+    with torch.no_grad():
+        out = model(batch)
+    check_outputs(cfg, out, 1)
+    total, terms = build_loss(cfg)(out, batch)
+    assert torch.isfinite(total) and f"pos_err_m/{cfg.model.estimator.iterations - 1}" in terms
+
+
+def test_paper_config_has_the_paper_sizes():
+    cfg = load_config("holo_nuscenes.yaml")
+    bev, map_grid = grids_from_config(cfg)
+    assert (bev.height, bev.width, bev.mpp, map_grid.height, map_grid.width, map_grid.mpp) == (
+        256,
+        256,
+        0.25,
+        256,
+        256,
+        0.5,
+    )
+    assert list(cfg.data.image_size) == [128, 352] and cfg.model.estimator.iterations == 6
+    assert (
+        list(cfg.model.lift.depth) == [4.0, 27.0, 1.0] and cfg.model.image_backbone.name == "efficientnet-b0"
+    )
+    t = cfg.train
+    assert (t.batch_size, t.lr, t.weight_decay, t.pct_start, t.grad_clip, t.steps) == (
+        16,
+        3.5e-4,
+        5e-4,
+        0.05,
+        1.0,
+        180000,
+    )
+
+
+@pytest.mark.parametrize("bev_input", ["camera", "oracle"])
+@pytest.mark.parametrize("variant", ["holo", "pose", "ca"])
+def test_non_square_cross_resolution_grids(bev_input, variant):
+    extra = {"pose": {"model.estimator.head": "pose"}, "ca": CA_SMALL, "holo": {}}[variant]
+    cfg = load_config("holo_synth_cpu.yaml", **NON_SQUARE, **extra, **{"model.bev_input": bev_input})
+    model = build_model(cfg)
+    out = model(make_batch(cfg, batch=2))
+    check_outputs(cfg, out, 2)
+
+
+@pytest.mark.parametrize(
+    "name,extra",
+    [
+        ("holo_synth_cpu.yaml", {}),
+        ("holo_synth_oracle.yaml", {"model.estimator.head": "pose", "model.estimator.iterations": 2}),
+        ("holo_synth_oracle.yaml", CA_SMALL),
+    ],
+)
+def test_every_parameter_gets_a_finite_gradient(name, extra):
+    cfg = load_config(name, **extra)
+    model = build_model(cfg)
+    batch = make_batch(cfg, batch=2)
+    total, _ = build_loss(cfg)(model(batch), batch)
+    total.backward()
+    missing = [n for n, p in model.named_parameters() if p.grad is None]
+    assert not missing
+    assert all(torch.isfinite(p.grad).all() for p in model.parameters())
+
+
+@pytest.mark.parametrize("extra", [{}, CA_SMALL])
+def test_bf16_autocast_keeps_the_dlt_and_poses_in_float32(extra):
+    cfg = load_config("holo_synth_oracle.yaml", **NON_SQUARE, **extra)
+    model = build_model(cfg)
+    batch = make_batch(cfg, batch=2)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        out = model(batch)
+        total, _ = build_loss(cfg)(out, batch)
+    assert out["bev_logits"].dtype == torch.bfloat16  # the networks did run in bf16
+    bev, _ = grids_from_config(cfg)
+    for h, corners, pose in zip(out["homography"], out["corners"], out["pose_tile"], strict=True):
+        assert h.dtype == corners.dtype == pose.dtype == torch.float32
+        ref = dlt(bev.corners_px().expand_as(corners), corners.detach()).h
+        torch.testing.assert_close(
+            h.detach() / h.detach()[:, 2:, 2:], ref / ref[:, 2:, 2:], atol=1e-4, rtol=1e-4
+        )
+    total.backward()
+    assert torch.isfinite(total)
+
+
+def test_backbone_weights_come_from_the_file_named_in_the_config(tmp_path: Path):
+    ref = EfficientNet.from_name("efficientnet-b0")
+    torch.save(ref.state_dict(), tmp_path / "b0.pth")
+    cfg = load_config("holo_synth_cpu.yaml", **{"model.image_backbone.weights": str(tmp_path / "b0.pth")})
+    model = build_model(cfg)
+    torch.testing.assert_close(model.bev.backbone.net._conv_stem.weight, ref._conv_stem.weight)
+
+
+def test_config_and_batch_errors_name_the_field():
+    with pytest.raises(InputError, match=r"model\.name"):
+        build_model(load_config("holo_synth_oracle.yaml", **{"model.name": "orienternet"}))
+    with pytest.raises(InputError, match=r"model\.feature_dim"):
+        build_model(load_config("holo_synth_oracle.yaml", **{"model.feature_dim": None}))
+    with pytest.raises(InputError, match=r"grid\.bev"):
+        build_model(load_config("holo_synth_oracle.yaml", **{"grid.bev.mpp": 0.3}))
+    with pytest.raises(InputError, match="head"):
+        build_model(load_config("holo_synth_oracle.yaml", **{"model.estimator.head": "mlp"}))
+    cfg = load_config("holo_synth_oracle.yaml")
+    model = build_model(cfg)
+    batch = make_batch(cfg, batch=1)
+    batch["map"] = batch["map"][..., :64]
+    with pytest.raises(InputError, match=r"batch\['map'\]"):
+        model(batch)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["holo_synth_cpu.yaml", "holo_synth_oracle.yaml"])
+def test_cpu_config_overfits_one_batch(name):
+    """The loss of one fixed batch falls by >= 90 % within 300 AdamW steps."""
+    torch.manual_seed(0)
+    cfg = load_config(name)
+    model = build_model(cfg)
+    loss = build_loss(cfg)
+    batch = make_batch(cfg, batch=4, exact_warp=True)
+    opt = torch.optim.AdamW(model.parameters(), lr=1e-3)
+    first = last = math.inf
+    for step in range(300):
+        total, _ = loss(model(batch), batch)
+        opt.zero_grad()
+        total.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), float(cfg.train.grad_clip))
+        opt.step()
+        first = float(total) if step == 0 else first
+        last = float(total)
+        if last <= 0.1 * first:
+            break
+    assert last <= 0.1 * first, f"loss {first:.1f} -> {last:.1f} after {step + 1} steps"

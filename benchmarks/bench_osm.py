@@ -1,0 +1,107 @@
+"""Speed of the OSM pipeline: reading, cache build/save/load, cached and direct tiles, cache-vs-direct IoU.
+
+Run: .venv/bin/python benchmarks/bench_osm.py [--osm tests/data/helsinki.osm.pbf] [--tiles 2000] [--threads 1]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import tempfile
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from holo.geometry import GridSpec
+from holo.osm import CityRaster, rasterize_tile, read_osm
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{cpu}, {len(os.sched_getaffinity(0))} usable cores, load average {os.getloadavg()[0]:.1f}"
+
+
+def timed(fn, *args, **kwargs):
+    t = time.perf_counter()
+    out = fn(*args, **kwargs)
+    return out, time.perf_counter() - t
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--osm", default=str(ROOT / "tests/data/helsinki.osm.pbf"))
+    p.add_argument("--origin", default=None, help="LAT,LON or city; default: centre of the data")
+    p.add_argument("--tiles", type=int, default=2000, help="cached tiles to time")
+    p.add_argument("--threads", type=int, default=1, help="cv2 threads (1 = the one-core figure)")
+    args = p.parse_args()
+    cv2.setNumThreads(args.threads)
+    print(f"machine: {machine()}; cv2 threads {args.threads}")
+
+    osm, t_read = timed(read_osm, args.osm, args.origin, progress=False)
+    print(
+        f"read {Path(args.osm).name}: {t_read:.2f} s ({osm.stats.roads} roads, {osm.stats.buildings} buildings)"
+    )
+    grid = GridSpec(256, 256, 0.5)  # the paper's map tile: 128 m at 0.5 m/px
+    rng = np.random.default_rng(0)
+    xmin, ymin, xmax, ymax = osm.bounds
+    poses = np.stack(
+        [
+            rng.uniform(xmin, xmax, args.tiles),
+            rng.uniform(ymin, ymax, args.tiles),
+            rng.uniform(-np.pi, np.pi, args.tiles),
+        ],
+        1,
+    )
+    for width in (None, 5.0):
+        label = "1 px roads" if width is None else f"{width:g} m roads"
+        osm.__dict__.pop("index", None)  # time the index build as part of the cache build
+        raster, t_build = timed(CityRaster.build, osm, 0.5, road_width_m=width)
+        with tempfile.TemporaryDirectory() as d:
+            path = Path(d) / "cache.npz"
+            _, t_save = timed(raster.save, path)
+            size = path.stat().st_size
+            _, t_load = timed(CityRaster.load, path)
+        h, w, c = raster.data.shape
+        print(
+            f"[{label}] cache build {t_build:.2f} s ({c}x{h}x{w} px, {raster.data.nbytes / 1e6:.0f} MB), "
+            f"save {t_save:.2f} s ({size / 1e6:.1f} MB), load {t_load:.2f} s"
+        )
+        t = time.perf_counter()
+        for pose in poses:
+            raster.tile(*pose, grid)
+        per_tile = (time.perf_counter() - t) / len(poses)
+        t = time.perf_counter()
+        for start in range(0, len(poses), 20):  # a sample's worth of tiles per call, as the loader asks
+            raster.tiles(poses[start : start + 20], grid)
+        t_batch = time.perf_counter() - t
+        print(
+            f"[{label}] cached 256x256 tiles: {1 / per_tile:.0f} tiles/s one by one, "
+            f"{len(poses) / t_batch:.0f} tiles/s in batches of 20"
+        )
+        inter, union, t_direct = np.zeros(c), np.zeros(c), 0.0
+        for pose in poses[:50]:
+            direct, dt = timed(rasterize_tile, osm, *pose, grid, road_width_m=width)
+            t_direct += dt
+            cached = raster.tile(*pose, grid).astype(bool)
+            inter += (direct.astype(bool) & cached).sum(axis=(1, 2))
+            union += (direct.astype(bool) | cached).sum(axis=(1, 2))
+        ious = ", ".join(f"{n} {v:.4f}" for n, v in zip(raster.classes, inter / union, strict=True))
+        print(
+            f"[{label}] direct tiles: {50 / t_direct:.0f} tiles/s; cache vs direct IoU over 50 tiles: {ious}"
+        )
+
+
+if __name__ == "__main__":
+    main()

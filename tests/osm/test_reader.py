@@ -32,6 +32,7 @@ SMALL = """
 <way id="22"><nd ref="7"/><nd ref="8"/><nd ref="9"/><nd ref="10"/><nd ref="7"/></way>
 <way id="23"><nd ref="11"/><nd ref="12"/><nd ref="13"/><nd ref="14"/><nd ref="11"/></way>
 <way id="24"><nd ref="4"/><nd ref="5"/><nd ref="6"/><tag k="building" v="yes"/></way>
+<way id="25"><nd ref="4"/><nd ref="5"/><nd ref="6"/><nd ref="4"/><tag k="building" v="no"/></way>
 <relation id="30"><member type="way" ref="22" role="outer"/><member type="way" ref="23" role="inner"/>
   <tag k="type" v="multipolygon"/><tag k="building" v="yes"/><tag k="building:levels" v="4"/></relation>
 <relation id="31"><member type="way" ref="22" role="outer"/><member type="way" ref="997" role="outer"/>
@@ -54,7 +55,7 @@ def small_files(tmp_path_factory):
 def test_small_file_rules_in_every_format(small_files, name):
     m = read_osm(small_files / name, "60.17,24.94", progress=False)
     s = m.stats
-    assert (s.nodes, s.ways, s.relations) == (14, 10, 2)
+    assert (s.nodes, s.ways, s.relations) == (14, 11, 2)
     assert [r.osm_id for r in m.roads] == [10]
     road = m.roads[0]
     assert (road.highway, road.lanes, road.width, road.oneway) == ("residential", 2, 6.5, True)

@@ -189,7 +189,7 @@ def read_osm(
                 stats.ways += 1
                 tags = obj.tags
                 is_road = tags.get("highway") in classes
-                is_building = "building" in tags
+                is_building = tags.get("building", "no") != "no"
                 if not (is_road or is_building):
                     continue
                 tags = dict(tags)
@@ -213,7 +213,7 @@ def read_osm(
             elif kind == "r":
                 stats.relations += 1
                 tags = obj.tags
-                if tags.get("type") == "multipolygon" and "building" in tags:
+                if tags.get("type") == "multipolygon" and tags.get("building", "no") != "no":
                     if skip_underground and _is_underground(dict(tags)):
                         stats.skipped_underground += 1
                     else:

@@ -7,11 +7,13 @@ step is vectorised over all rays of all cameras at once.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 import shapely
+import trimesh
 from embreex import rtcore_scene
 from embreex.mesh_construction import TriangleMesh
 
@@ -90,17 +92,20 @@ def ground_raster(world: World, bbox: tuple[float, float, float, float], mpp: fl
     return GroundRaster(img, x0, y1, mpp)
 
 
-def car_mesh(cars: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Box meshes of cars at [N, 3] (x, y, yaw): vertices, faces and the box index (0 body, 1 cabin) per face."""
-    import trimesh
-
+@functools.cache
+def _car_template() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     verts, faces, part = [], [], []
     for k, (ln, wd, ht, z0) in enumerate(CAR_BOXES):
         b = trimesh.creation.box(extents=(ln, wd, ht))
         verts.append(b.vertices + np.array([0.0, 0.0, z0 + ht / 2]))
         faces.append(b.faces + sum(len(v) for v in verts[:-1]))
         part.append(np.full(len(b.faces), k))
-    tv, tf, tp = np.concatenate(verts), np.concatenate(faces), np.concatenate(part)
+    return np.concatenate(verts), np.concatenate(faces), np.concatenate(part)
+
+
+def car_mesh(cars: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Box meshes of cars at [N, 3] (x, y, yaw): vertices, faces and the box index (0 body, 1 cabin) per face."""
+    tv, tf, tp = _car_template()
     c, s = np.cos(cars[:, 2]), np.sin(cars[:, 2])
     rot = np.zeros((len(cars), 3, 3))
     rot[:, 0, 0], rot[:, 0, 1], rot[:, 1, 0], rot[:, 1, 1], rot[:, 2, 2] = c, -s, s, c, 1.0
@@ -156,7 +161,12 @@ class Renderer:
         self.static = _Scene(np.concatenate([walls.vertices, cv]), np.concatenate([walls.faces, cf + len(walls.vertices)]))
         nb = max(len(world.buildings), 1)
         self.facade = _FACADES[rng.integers(len(_FACADES), size=nb)] * rng.uniform(0.8, 1.2, (nb, 1))
+        self.facade_f32 = self.facade.astype(np.float32)
         self.window_seed = rng.integers(1 << 30, size=nb)
+        # float32 copies: the per-pixel facade maths must not upcast two million hits to float64.
+        self.face_s0 = walls.face_s0.astype(np.float32)
+        self.face_p0 = walls.face_p0.astype(np.float32)
+        self.face_dir = walls.face_dir.astype(np.float32)
         self.parked_part = np.asarray(cp, int)
         self.parked_paint = _CAR_PAINT[rng.integers(len(_CAR_PAINT), size=len(parked_cars))]
         self.noise_fine = fractal_noise(512, rng, 1.2)
@@ -230,14 +240,13 @@ class Renderer:
         ws = np.flatnonzero((kind == 2) & (f_s < self.n_wall_faces))
         fw = f_s[ws]
         sem[ws] = CLASSES["building"]
-        walls = self.world.walls
-        b = walls.face_building[fw]
-        u = walls.face_s0[fw] + np.einsum("ij,ij->i", p[ws, :2] - walls.face_p0[fw], walls.face_dir[fw])
+        b = self.world.walls.face_building[fw]
+        u = self.face_s0[fw] + np.einsum("ij,ij->i", p[ws, :2] - self.face_p0[fw], self.face_dir[fw])
         z = p[ws, 2]
-        fh = self.world.config.floor_height
+        fh = np.float32(self.world.config.floor_height)
         um, zm = np.mod(u, 3.2), np.mod(z, fh)
         win = (um > 0.9) & (um < 2.3) & (zm > 0.9) & (zm < 2.3) & (z > fh)
-        alb = self.facade[b] * (0.75 + 0.5 * self._tex(self.noise_fine, u, z, 0.03))[:, None]
+        alb = self.facade_f32[b] * (0.75 + 0.5 * self._tex(self.noise_fine, u, z, 0.03))[:, None]
         alb[win] = (0.05, 0.06, 0.08)
         albedo[ws] = alb
         spec[ws] = np.where(win, f32(0.6), f32(0.0))
@@ -261,11 +270,12 @@ class Renderer:
             sem[mask] = CLASSES["car"]
 
         # Normals: up on the ground, the geometric normal facing the camera on meshes.
-        normal = np.where((kind == 2)[:, None], n_s, n_d)
-        normal *= (-np.sign(np.einsum("ij,ij->i", normal, d)) / np.maximum(np.linalg.norm(normal, axis=1), 1e-9))[
-            :, None
-        ]
-        normal[kind == 1] = (0.0, 0.0, 1.0)
+        normal = np.zeros((n, 3), f32)
+        normal[g] = (0.0, 0.0, 1.0)
+        mi = np.flatnonzero(kind >= 2)
+        nm = np.where((kind[mi] == 2)[:, None], n_s[mi], n_d[mi])
+        nm *= (-np.sign(np.einsum("ij,ij->i", nm, d[mi])) / np.maximum(np.linalg.norm(nm, axis=1), 1e-9))[:, None]
+        normal[mi] = nm
 
         sun = light.sun_dir.astype(f32)
         lam = np.clip(normal @ sun, 0.0, 1.0) * hit

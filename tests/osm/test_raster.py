@@ -223,6 +223,10 @@ def test_cache_load_errors(tmp_path):
     np.savez(tmp_path / "other.npz", x=np.zeros(3))
     with pytest.raises(InputError, match="not a holo map cache"):
         CityRaster.load(tmp_path / "other.npz")
+    meta = '{"version": 1, "shape": [1, 1, 1], "mpp": 1, "x0": 0, "y_top": 0, "classes": [], "road_width_m": null, '
+    np.savez(tmp_path / "old.npz", data=np.zeros((1, 1, 1), np.uint8), meta=np.array(meta + '"tile_mpp": 1}'))
+    with pytest.raises(InputError, match="version 1 is not"):
+        CityRaster.load(tmp_path / "old.npz")
 
 
 def test_bad_arguments(helsinki):

@@ -206,13 +206,13 @@ def atomic_write(path: Path, write) -> None:
         raise
 
 
-@dataclass
+@dataclass(eq=False)
 class CityRaster:
     """A whole map rasterized once, north-up, from which rotated tiles are cut with one affine warp.
 
     ``data`` is [H, W, C] uint8 coverage (0 = empty, 255 = full; channels interleaved, as cv2 warps
-    them) at ``mpp`` metres per pixel, ``oversample`` times finer than the tiles it was built for
-    (``tile_mpp``); its top-left corner is at world (``x0``, ``y_top``). Coverage is the exact
+    them) at ``mpp`` metres per pixel, ``oversample`` (``build``) times finer than the tiles it was built
+    for (``tile_mpp``); its top-left corner is at world (``x0``, ``y_top``). Coverage is the exact
     centre-sampled raster ``supersample`` times finer again, area-averaged. A tile samples it
     bilinearly and thresholds at half coverage: the interpolated coverage crosses 1/2 close to the
     true edge, so edges land within a few hundredths of a tile pixel of direct rasterization.
@@ -326,7 +326,7 @@ class CityRaster:
         return out.reshape(grid.height, grid.width, len(self.classes))
 
     def save(self, path: str | os.PathLike) -> None:
-        """Write the cache to ``path`` (.npz, bit-packed raster) atomically."""
+        """Write the cache to ``path`` (compressed .npz) atomically."""
         meta = {
             "version": _CACHE_VERSION,
             "shape": list(self.data.shape),
@@ -350,27 +350,33 @@ class CityRaster:
             with np.load(path, allow_pickle=False) as z:
                 meta = json.loads(str(z["meta"]))
                 data = z["data"]
-            if meta.get("version") != _CACHE_VERSION:
-                raise InputError(
-                    f"{path}: map cache version {meta.get('version')} is not {_CACHE_VERSION}; rebuild it"
-                )
-            if data.dtype != np.uint8 or list(data.shape) != meta["shape"]:
-                raise InputError(
-                    f"{path}: map cache raster {data.dtype}{list(data.shape)} does not match {meta['shape']}"
-                )
-            return cls(
-                data,
-                float(meta["mpp"]),
-                float(meta["x0"]),
-                float(meta["y_top"]),
-                tuple(meta["classes"]),
+            version, shape = meta.get("version"), meta.get("shape")
+            fields = (
+                meta["mpp"],
+                meta["x0"],
+                meta["y_top"],
+                meta["classes"],
                 meta["road_width_m"],
-                float(meta["tile_mpp"]),
-                meta.get("alignment"),
+                meta["tile_mpp"],
             )
         except FileNotFoundError:
             raise InputError(f"{path}: no such map cache") from None
-        except (OSError, ValueError, KeyError, TypeError, json.JSONDecodeError) as exc:
-            if isinstance(exc, InputError):
-                raise
+        except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
             raise InputError(f"{path}: not a holo map cache ({type(exc).__name__}: {exc})") from None
+        if version != _CACHE_VERSION:
+            raise InputError(f"{path}: map cache version {version} is not {_CACHE_VERSION}; rebuild it")
+        if data.dtype != np.uint8 or list(data.shape) != shape:
+            raise InputError(
+                f"{path}: map cache raster {data.dtype}{list(data.shape)} does not match {shape}"
+            )
+        mpp, x0, y_top, classes, road_width_m, tile_mpp = fields
+        return cls(
+            data,
+            float(mpp),
+            float(x0),
+            float(y_top),
+            tuple(classes),
+            road_width_m,
+            float(tile_mpp),
+            meta.get("alignment"),
+        )

@@ -38,17 +38,28 @@ def metric_position_encoding(grid: GridSpec, dim: int, max_extent_m: float) -> t
 
 
 class AttentionLayer(nn.Module):
-    """Pre-norm attention (query x attends to source y) with residual, then a residual MLP."""
+    """Pre-norm multi-head attention (queries from x, keys/values from y) plus a residual MLP.
+
+    Written on ``F.scaled_dot_product_attention`` rather than ``nn.MultiheadAttention``, whose fused
+    inference path hides the attention products from FLOP counters.
+    """
 
     def __init__(self, dim: int, heads: int) -> None:
         super().__init__()
+        if dim % heads:
+            raise ValueError(f"model.ca.token_dim {dim} is not divisible by model.ca.heads {heads}")
+        self.heads = heads
         self.norm_q, self.norm_kv, self.norm_mlp = nn.LayerNorm(dim), nn.LayerNorm(dim), nn.LayerNorm(dim)
-        self.attn = nn.MultiheadAttention(dim, heads, batch_first=True)
+        self.q, self.kv, self.proj = nn.Linear(dim, dim), nn.Linear(dim, 2 * dim), nn.Linear(dim, dim)
         self.mlp = nn.Sequential(nn.Linear(dim, 2 * dim), nn.GELU(), nn.Linear(2 * dim, dim))
 
+    def split(self, t: torch.Tensor) -> torch.Tensor:
+        return t.unflatten(-1, (self.heads, -1)).transpose(1, 2)  # [B, heads, L, d]
+
     def forward(self, x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
-        q, kv = self.norm_q(x), self.norm_kv(y)
-        x = x + self.attn(q, kv, kv, need_weights=False)[0]
+        k, v = self.kv(self.norm_kv(y)).chunk(2, -1)
+        a = F.scaled_dot_product_attention(self.split(self.q(self.norm_q(x))), self.split(k), self.split(v))
+        x = x + self.proj(a.transpose(1, 2).flatten(2))
         return x + self.mlp(self.norm_mlp(x))
 
 

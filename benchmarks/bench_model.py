@@ -1,0 +1,147 @@
+"""Cost of the HOLO network: forward GFLOPs at 1, 2 and 6 iterations and CPU latency of each stage.
+
+FLOPs are counted by ``torch.utils.flop_counter.FlopCounterMode`` on the forward pass at batch 1
+(multiply and add counted separately; ``GMACs`` = FLOPs / 2 is the unit that thop/fvcore, and most
+papers, call "GFLOPs"). Only the forward pass is counted: torch's backward formula for grouped
+(depthwise) convolutions overcounts, and inference cost is what the paper's table compares. Sampling
+(grid_sample), pooling and element-wise ops are not counted by either tool.
+
+    python benchmarks/bench_model.py [--config configs/holo_nuscenes.yaml] [--threads 2] [--repeats 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import statistics
+import time
+from pathlib import Path
+
+import torch
+from omegaconf import OmegaConf
+from torch.utils.flop_counter import FlopCounterMode
+
+from holo.geometry import SE2, relative_pose_to_homography
+from holo.models import build_model
+from holo.models.config import grids_from_config
+
+ROOT = Path(__file__).resolve().parents[1]
+#: The paper's marginal cost of one more HOLO iteration (Table "performance comparison").
+PAPER_GFLOPS_PER_ITERATION = 0.98
+
+
+def dummy_batch(cfg) -> dict[str, torch.Tensor]:
+    """A batch of one with a plausible forward-looking rig: costs do not depend on the values."""
+    bev, map_grid = grids_from_config(cfg)
+    h, w = cfg.data.image_size
+    n = int(cfg.data.n_cameras)
+    k = torch.tensor([[0.5 * w, 0, w / 2], [0, 0.5 * w, h / 2], [0, 0, 1]])
+    cam_to_ego = torch.tensor([[0.0, 0, 1], [-1, 0, 0], [0, -1, 0]])
+    yaw = torch.arange(n) * (2 * torch.pi / n)
+    rz = torch.zeros(n, 3, 3)
+    rz[:, 0, 0], rz[:, 0, 1], rz[:, 1, 0], rz[:, 1, 1], rz[:, 2, 2] = (
+        yaw.cos(),
+        -yaw.sin(),
+        yaw.sin(),
+        yaw.cos(),
+        1,
+    )
+    rel = SE2(torch.tensor([[3.0, -2.0, 0.1]], dtype=torch.float64))
+    return {
+        "images": torch.randn(1, n, 3, h, w),
+        "intrinsics": k.expand(1, n, 3, 3),
+        "sensor2ego_rot": (rz @ cam_to_ego)[None],
+        "sensor2ego_trans": torch.tensor([1.0, 0.0, 1.5]).expand(1, n, 3),
+        "post_rot": torch.eye(3).expand(1, n, 3, 3),
+        "post_trans": torch.zeros(1, n, 3),
+        "map": (torch.rand(1, 2, map_grid.height, map_grid.width) > 0.8).float(),
+        "bev_target": (torch.rand(1, 2, bev.height, bev.width) > 0.8).float(),
+        "H_gt": relative_pose_to_homography(rel, bev, map_grid).float(),
+    }
+
+
+def count_flops(model: torch.nn.Module, batch: dict[str, torch.Tensor]) -> int:
+    counter = FlopCounterMode(display=False)
+    with torch.no_grad(), counter:
+        model(batch)
+    return counter.get_total_flops()
+
+
+def median_time(fn, repeats: int) -> float:
+    fn()  # warm-up: allocations, lazy init
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
+
+
+def stage_latency(model, batch, repeats: int) -> dict[str, float]:
+    """Median CPU seconds of each stage; ``iteration`` is one lookup + head step."""
+    est = model.estimator
+    with torch.no_grad():
+        phi_bev, _ = model.bev(batch)
+        phi_map, _ = model.map_encoder(batch["map"])
+        out = {
+            "BEV perception": median_time(lambda: model.bev(batch), repeats),
+            "map encoder": median_time(lambda: model.map_encoder(batch["map"]), repeats),
+        }
+        full = median_time(lambda: est(phi_bev, phi_map), repeats)
+        if hasattr(est, "iterations"):
+            n = est.iterations
+            est.iterations = 1
+            one = median_time(lambda: est(phi_bev, phi_map), repeats)
+            est.iterations = n
+            if n > 1:
+                out["estimator, per extra iteration"] = (full - one) / (n - 1)
+            out["estimator, 1 iteration"] = one
+        out[f"estimator, all {est.iterations} iterations"] = full
+        out["whole model"] = median_time(lambda: model(batch), repeats)
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--config", default=str(ROOT / "configs" / "holo_nuscenes.yaml"))
+    parser.add_argument("--ca-config", default=str(ROOT / "configs" / "holo_ca_nuscenes.yaml"))
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    print(
+        f"machine: {platform.processor() or platform.machine()}, {torch.get_num_threads()} torch threads, torch {torch.__version__}"
+    )
+
+    cfg = OmegaConf.load(args.config)
+    batch = dummy_batch(cfg)
+    print(f"\n{Path(args.config).name}: forward cost at batch 1")
+    gflops = {}
+    for n in (1, 2, 6):
+        OmegaConf.update(cfg, "model.estimator.iterations", n)
+        torch.manual_seed(0)
+        model = build_model(cfg).eval()
+        gflops[n] = count_flops(model, batch) / 1e9
+        print(f"  {n} iteration(s): {gflops[n]:8.2f} GFLOPs = {gflops[n] / 2:8.2f} GMACs")
+    per_iter = (gflops[6] - gflops[1]) / 5
+    verdict = "under" if per_iter / 2 < PAPER_GFLOPS_PER_ITERATION else "OVER"
+    print(
+        f"  marginal cost per iteration: {per_iter:.3f} GFLOPs = {per_iter / 2:.3f} GMACs "
+        f"({verdict} the paper's +{PAPER_GFLOPS_PER_ITERATION} GFLOPs, in MACs)"
+    )
+    print(f"  parameters: {sum(p.numel() for p in model.parameters()) / 1e6:.2f} M")
+    print(f"\n{Path(args.config).name}: CPU latency, median of {args.repeats}, 6 iterations")
+    for stage, sec in stage_latency(model, batch, args.repeats).items():
+        print(f"  {stage:34s} {sec * 1e3:9.1f} ms")
+
+    ca = OmegaConf.load(args.ca_config)
+    print(f"\n{Path(args.ca_config).name}: forward cost at batch 1 (paper: 109.10 / 118.93 GFLOPs)")
+    for n in (1, 2):
+        OmegaConf.update(ca, "model.estimator.iterations", n)
+        model = build_model(ca).eval()
+        g = count_flops(model, dummy_batch(ca)) / 1e9
+        print(f"  {n} iteration(s): {g:8.2f} GFLOPs = {g / 2:8.2f} GMACs")
+
+
+if __name__ == "__main__":
+    main()

@@ -179,3 +179,36 @@ def test_sdmap_reads_back_with_the_recorded_drift(clear_dataset):
     np.testing.assert_allclose(offset, [3.0, -2.0], atol=0.05)
     resid = got - true - offset
     assert 0.1 < resid.std() < 0.3  # the recorded per-node jitter of 0.2 m
+
+
+@pytest.mark.slow
+def test_helsinki_dataset_geometry(tmp_path):
+    """The real extract end to end: devkit loading, drivable area under the ego, projected road points."""
+    from pathlib import Path
+
+    from conftest import small_config
+
+    from holo.synth.generate import generate
+    from holo.synth.sources import from_osm
+    from holo.synth.world import WorldConfig
+
+    osm = Path(__file__).parents[1] / "data" / "helsinki.osm.pbf"
+    src = from_osm(osm, 0, WorldConfig(parked_car_fraction=0.0))
+    cfg = small_config(scenes=1, traffic_per_scene=0)
+    root = tmp_path / "hel"
+    generate(root, src.world, src.origin, src.location, cfg, progress=False)
+    nusc = _load(root, cfg)
+    nmap = open_map(root, "helsinki")
+    for ep in nusc.ego_pose:
+        x, y, _ = ep["translation"]
+        assert nmap.get_map_mask((x, y, 1.0, 1.0), 0.0, ["drivable_area"], (10, 10)).all()
+    walls = src.world.walls
+    mesh = trimesh.ray.ray_pyembree.RayMeshIntersector(trimesh.Trimesh(walls.vertices, walls.faces, process=False))
+    ego = np.array([ep["translation"][:2] for ep in nusc.ego_pose])
+    inner = shapely.intersection(src.world.drivable.buffer(-0.3), shapely.MultiPoint(ego).buffer(45.0))
+    rng = np.random.default_rng(0)
+    xy = rng.uniform(*np.reshape(inner.bounds, (2, 2)), size=(40000, 2))
+    xy = xy[shapely.contains_xy(inner, xy[:, 0], xy[:, 1])]
+    hits, total = _check_points(nusc, root, cfg, np.c_[xy, np.zeros(len(xy))],
+                                [CLASSES["road"], CLASSES["lane_marking"]], mesh, rng)
+    assert total > 500 and hits / total >= 0.95, (hits, total)

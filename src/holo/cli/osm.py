@@ -155,10 +155,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--center", required=True, metavar="X,Y", help="tile centre in the dataset frame, metres"
     )
     ras.add_argument(
-        "--yaw", type=float, default=90.0, help="heading, degrees counter-clockwise from east (90 = north-up)"
+        "--yaw",
+        type=float,
+        default=90.0,
+        help="heading, degrees counter-clockwise from east (default %(default)s: north-up)",
     )
-    ras.add_argument("--size-m", type=float, default=128.0, help="tile side, metres")
-    ras.add_argument("--mpp", type=float, default=0.5, help="metres per pixel")
+    ras.add_argument("--size-m", type=float, default=128.0, help="tile side, metres (default %(default)s)")
+    ras.add_argument("--mpp", type=float, default=0.5, help="metres per pixel (default %(default)s)")
     ras.add_argument(
         "--road-width-m", type=float, default=None, help="road width in metres (default: 1 px lines)"
     )
@@ -168,7 +171,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     cache = sub.add_parser("cache", help="rasterize a whole extract once into a tile cache (.npz)")
     _common(cache, origin_required=True)
-    cache.add_argument("--mpp", type=float, default=0.5, help="metres per pixel of the tiles to serve")
+    cache.add_argument(
+        "--mpp", type=float, default=0.5, help="metres per pixel of the tiles to serve (default %(default)s)"
+    )
     cache.add_argument(
         "--road-width-m", type=float, default=None, help="road width in metres (default: 1 px)"
     )

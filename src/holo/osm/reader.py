@@ -161,8 +161,8 @@ def read_osm(
     stats = OSMStats()
     road_meta: list[tuple[int, dict[str, str]]] = []
     building_meta: list[tuple[int, dict[str, str], bool]] = []  # (osm id, tags, from relation)
-    # Per element: list of rings (one ring for a road); a ring is (lon, lat) coordinates. For buildings
-    # each polygon is a list of rings, the exterior first.
+    # (lon, lat) coordinates: one list per road; per building a list of polygons, each a list of rings
+    # with the exterior first.
     road_lonlat: list[list[tuple[float, float]]] = []
     building_rings: list[list[list[list[tuple[float, float]]]]] = []
     expected_relations: set[int] = set()

@@ -17,9 +17,9 @@ model:
   feature_dim: 64          # C of Phi_bev and Phi_map
   n_classes: 2
   image_backbone:
-    name: efficientnet-b0
+    name: efficientnet-b0  # or efficientnet-lite0
     channels: 512          # width of the fused stride-16 camera feature
-    weights: null          # local efficientnet-pytorch state-dict file, or null
+    weights: null          # local state-dict file, "packaged" (lite0 ImageNet weights), or null
   lift:
     depth: [4.0, 27.0, 1.0]   # metres: start, stop, step (23 bins)
     z_range: [-10.0, 10.0]    # one vertical cell (authors' zbound)

@@ -170,6 +170,8 @@ class Renderer:
         self.parked_part = np.asarray(cp, int)
         self.parked_paint = _CAR_PAINT[rng.integers(len(_CAR_PAINT), size=len(parked_cars))]
         self.noise_fine = fractal_noise(512, rng, 1.2)
+        h0, w0 = cameras[0].height, cameras[0].width
+        self.sensor_noise = rng.standard_normal((h0 + h0 // 2, w0 + w0 // 2, 3), dtype=np.float32)
         self.noise_coarse = fractal_noise(512, rng, 2.2)
         self.rays = np.concatenate([c.pixel_rays().reshape(-1, 3) for c in cameras]).astype(np.float32)
         self.origins = np.concatenate(
@@ -312,6 +314,11 @@ class Renderer:
             cv2.line(k, (5, 0), (9, 14), 1.0, 1)
             for i in range(shape[0]):
                 img[i] += 0.25 * cv2.filter2D(drops[i], -1, k / k.sum() * 4)[..., None]
-        img = img * 255.0 + rng.standard_normal(img.shape, dtype=np.float32) * np.float32(light.noise_sigma)
+        # Sensor noise: a random window of a pre-drawn noise field per camera (drawing 6.5 M normals per
+        # frame would cost more than the shading).
+        oy = rng.integers(0, self.sensor_noise.shape[0] - shape[1] + 1, shape[0])
+        ox = rng.integers(0, self.sensor_noise.shape[1] - shape[2] + 1, shape[0])
+        noise = np.stack([self.sensor_noise[y : y + shape[1], x : x + shape[2]] for y, x in zip(oy, ox, strict=True)])
+        img = img * 255.0 + noise * np.float32(light.noise_sigma)
         rgb = np.clip(img, 0, 255).astype(np.uint8)
         return Frame(rgb, sem.reshape(shape))

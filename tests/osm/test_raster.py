@@ -236,3 +236,15 @@ def test_bad_arguments(helsinki):
         rasterize_tile(helsinki, 0, 0, 0, MAP_GRID, road_width_m=-1.0)
     with pytest.raises(InputError, match="no roads or buildings"):
         CityRaster.build(OSMMap([], [], OSMStats(), resolve_origin("0,0"), None), 0.5)
+
+
+@pytest.mark.parametrize("grid", [GridSpec(128, 256, 0.5), GridSpec(96, 64, 1.0)])
+def test_cache_serves_non_square_and_coarser_grids(helsinki, cache_5m, grid):
+    inter, union = np.zeros(2), np.zeros(2)
+    for x, y, yaw in random_poses(helsinki, 4, seed=3):
+        direct = rasterize_tile(helsinki, x, y, yaw, grid, road_width_m=5.0).astype(bool)
+        cached = cache_5m.tile(x, y, yaw, grid).astype(bool)
+        assert cached.shape == (2, grid.height, grid.width)
+        inter += (direct & cached).sum(axis=(1, 2))
+        union += (direct | cached).sum(axis=(1, 2))
+    assert (inter / union >= 0.98).all(), inter / union

@@ -179,6 +179,7 @@ def read_osm(
         bar = tqdm(
             desc=f"reading {path.name}", unit=" objects", disable=None if progress is None else not progress
         )
+        count = 0
         for count, obj in enumerate(processor, 1):
             if count % 10_000 == 0:
                 bar.update(10_000)
@@ -230,6 +231,7 @@ def read_osm(
                     expected_relations.discard(obj.orig_id())
                     building_meta.append((obj.orig_id(), dict(obj.tags), True))
                     building_rings.append(polygons)
+        bar.update(count % 10_000)
         bar.close()
     except RuntimeError as exc:  # libosmium reports corrupt/truncated input as RuntimeError subclasses
         raise InputError(f"{path}: cannot read OSM data ({exc})") from None

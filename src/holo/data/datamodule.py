@@ -14,6 +14,7 @@ from holo.data.augment import AugmentConfig
 from holo.data.dataset import LocalizationDataset, SampleConfig, collate
 from holo.data.frames import DatasetAdapter
 from holo.data.maps import MapProvider
+from holo.data.sampling import EpochSampler, ResumableDataLoader
 from holo.errors import InputError
 
 
@@ -87,19 +88,16 @@ class HoloDataModule(L.LightningDataModule):
     def _loader(self, ds: LocalizationDataset, shuffle: bool, epoch: int = 0) -> DataLoader:
         t = self.cfg.train
         workers = int(t.get("num_workers", 0))
-        return DataLoader(
+        sampler = EpochSampler(len(ds), int(self.cfg.get("seed", 0)), epoch, shuffle=shuffle)
+        return ResumableDataLoader(
             ds,
             batch_size=int(t.batch_size),
-            shuffle=shuffle,
+            sampler=sampler,
             num_workers=workers,
             collate_fn=collate,
             pin_memory=torch.cuda.is_available(),
             drop_last=shuffle,
             persistent_workers=False,
-            # The shuffling order is a function of (seed, epoch) so that a resumed run replays it.
-            generator=torch.Generator().manual_seed(int(self.cfg.get("seed", 0)) * 100_003 + epoch)
-            if shuffle
-            else None,
         )
 
     def train_dataloader(self) -> DataLoader:

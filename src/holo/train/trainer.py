@@ -56,6 +56,7 @@ def build_trainer(cfg: DictConfig, run_dir: Path) -> L.Trainer:
         log_every_n_steps=int(t.get("log_every", 10)),
         num_sanity_val_steps=0,
         reload_dataloaders_every_n_epochs=1,
+        use_distributed_sampler=False,  # EpochSampler splits by rank itself and stays resumable
         deterministic=bool(t.get("deterministic", False)),
         enable_progress_bar=True,
         callbacks=[

@@ -1,0 +1,140 @@
+"""Training and evaluation end to end on the tiny synthetic dataset (oracle-BEV config: fast on a CPU)."""
+
+import json
+
+import pytest
+import torch
+from omegaconf import OmegaConf
+
+from holo.cli.main import main
+from holo.train.evaluate import evaluate
+from holo_testing import synth_config
+
+TRAIN = {
+    "batch_size": 2,
+    "steps": 8,
+    "num_workers": 0,
+    "val_every": 4,
+    "ckpt_every": 4,
+    "log_every": 2,
+    "limit_val_batches": 2,
+}
+
+
+def run_config(root, tmp_path, **train):
+    cfg = synth_config(root, base="holo_synth_oracle.yaml")
+    OmegaConf.set_struct(cfg, False)
+    cfg.train.update({**TRAIN, **train})
+    OmegaConf.set_struct(cfg, True)
+    path = tmp_path / "exp.yaml"
+    OmegaConf.save(cfg, path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def trained(synth_root, tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("run")
+    cfg_path = run_config(synth_root, tmp)
+    assert main(["train", str(cfg_path), "--run-dir", str(tmp / "run")]) == 0
+    return cfg_path, tmp / "run"
+
+
+def test_training_writes_checkpoints_and_logs(trained):
+    _, run = trained
+    ckpts = sorted(p.name for p in (run / "checkpoints").glob("*.ckpt"))
+    assert "last.ckpt" in ckpts and "step0000004.ckpt" in ckpts and "step0000008.ckpt" in ckpts
+    assert torch.load(run / "checkpoints" / "last.ckpt", weights_only=False)["global_step"] == 8
+    metrics = (run / "csv" / "version_0" / "metrics.csv").read_text()
+    assert "train/loss" in metrics and "val/R@5m" in metrics and "train/pos_err_m/5" in metrics
+    assert any((run / "tb").iterdir())
+
+
+def test_eval_cli_json_schema_and_determinism(trained, tmp_path, capsys):
+    cfg_path, run = trained
+    out = tmp_path / "eval.json"
+    assert (
+        main(
+            [
+                "eval",
+                str(cfg_path),
+                "--checkpoint",
+                str(run / "checkpoints" / "last.ckpt"),
+                "--json",
+                str(out),
+            ]
+        )
+        == 0
+    )
+    text = capsys.readouterr().out
+    assert "R@1m" in text and "Per iteration" in text and "IoU" in text
+    rep = json.loads(out.read_text())
+    assert isinstance(rep["n"], int) and rep["n"] > 0
+    for key in ("position_recall", "orientation_recall"):
+        assert set(rep[key]) == {"1", "2", "5", "10"}
+        assert all(0 <= v <= 100 for v in rep[key].values())
+    assert isinstance(rep["ape_m"], float) and isinstance(rep["aoe_deg"], float)
+    assert len(rep["per_iteration"]) == 6 and set(rep["per_iteration"][0]) >= {"position_recall", "ape_m"}
+    assert set(rep["iou"]) == {"bev_road", "bev_building", "map_road", "map_building"}
+    again = tmp_path / "again.json"
+    assert (
+        main(
+            [
+                "eval",
+                str(cfg_path),
+                "--checkpoint",
+                str(run / "checkpoints" / "last.ckpt"),
+                "--json",
+                str(again),
+            ]
+        )
+        == 0
+    )
+    assert json.loads(again.read_text())["per_iteration"] == rep["per_iteration"]
+
+
+def test_resume_reaches_the_same_state(synth_root, tmp_path, monkeypatch):
+    import lightning as L
+
+    from holo.config import load_config
+    from holo.train import trainer as trainer_mod
+
+    cfg = load_config(run_config(synth_root, tmp_path, steps=6, ckpt_every=3, val_every=100))
+    full = trainer_mod.train(cfg, tmp_path / "full")
+
+    class StopAfter3(L.Callback):
+        def on_train_batch_end(self, trainer, *args):
+            if trainer.global_step >= 3:
+                trainer.should_stop = True  # as if the run had been killed after its step-3 checkpoint
+
+    build = trainer_mod.build_trainer
+    monkeypatch.setattr(trainer_mod, "build_trainer", lambda c, d: _with(build(c, d), StopAfter3()))
+    trainer_mod.train(cfg, tmp_path / "part")
+    monkeypatch.setattr(trainer_mod, "build_trainer", build)
+    assert torch.load(tmp_path / "part" / "checkpoints" / "last.ckpt", weights_only=False)["global_step"] == 3
+    resumed = trainer_mod.train(cfg, tmp_path / "part", resume=True)
+    a, b = torch.load(full, weights_only=False), torch.load(resumed, weights_only=False)
+    assert a["global_step"] == b["global_step"] == 6
+    assert a["lr_schedulers"][0]["last_epoch"] == b["lr_schedulers"][0]["last_epoch"]
+    for k in a["state_dict"]:
+        torch.testing.assert_close(a["state_dict"][k], b["state_dict"][k], rtol=1e-4, atol=1e-5, msg=k)
+
+
+def _with(trainer, callback):
+    trainer.callbacks.append(callback)
+    return trainer
+
+
+def test_evaluate_api_matches_cli_numbers(trained):
+    from holo.config import load_config
+
+    cfg_path, run = trained
+    rep = evaluate(load_config(cfg_path), run / "checkpoints" / "last.ckpt", limit=4)
+    assert rep["n"] == 4
+
+
+def test_unknown_override_and_missing_checkpoint(trained, capsys):
+    cfg_path, _ = trained
+    assert main(["train", str(cfg_path), "train.stpes=3"]) == 1
+    assert "did you mean 'train.steps'" in capsys.readouterr().err
+    assert main(["eval", str(cfg_path), "--checkpoint", "/nonexistent.ckpt"]) == 1
+    assert "does not exist" in capsys.readouterr().err

@@ -186,7 +186,9 @@ def test_batched_tiles_equal_single_tiles(helsinki, cache_5m):
     batch = cache_5m.tiles(poses, MAP_GRID)
     assert batch.shape == (5, 2, 256, 256) and batch.dtype == np.uint8 and set(np.unique(batch)) <= {0, 1}
     for tile, pose in zip(batch, poses, strict=True):
-        np.testing.assert_array_equal(tile, cache_5m.tile(*pose, MAP_GRID))
+        single = cache_5m.tile(*pose, MAP_GRID)
+        assert single.flags.c_contiguous and single.dtype == np.uint8
+        np.testing.assert_array_equal(tile, single)
 
 
 def test_tile_outside_the_extract_warns_and_is_empty(helsinki, cache_5m):

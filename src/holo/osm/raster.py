@@ -295,19 +295,18 @@ class CityRaster:
 
     def tile(self, x: float, y: float, yaw: float, grid: GridSpec) -> np.ndarray:
         """The tile centred at world pose (x, y, yaw): uint8 [C, H, W] of 0/1, one bilinear warp."""
-        out = np.empty((len(self.classes), grid.height, grid.width), bool)
-        np.greater_equal(self._tile_hwc(x, y, yaw, grid).transpose(2, 0, 1), 128, out=out)
-        return out.view(np.uint8)
+        return np.ascontiguousarray(self._tile_hwc(x, y, yaw, grid).transpose(2, 0, 1))
 
     def tiles(self, poses: np.ndarray, grid: GridSpec) -> np.ndarray:
         """Tiles for [N, 3] poses (x, y, yaw): uint8 [N, C, H, W]."""
         poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
-        out = np.empty((len(poses), len(self.classes), grid.height, grid.width), bool)
+        out = np.empty((len(poses), len(self.classes), grid.height, grid.width), np.uint8)
         for i, (x, y, yaw) in enumerate(poses):
-            np.greater_equal(self._tile_hwc(x, y, yaw, grid).transpose(2, 0, 1), 128, out=out[i])
-        return out.view(np.uint8)
+            out[i] = self._tile_hwc(x, y, yaw, grid).transpose(2, 0, 1)
+        return out
 
     def _tile_hwc(self, x: float, y: float, yaw: float, grid: GridSpec) -> np.ndarray:
+        """The tile as [H, W, C] uint8 of 0/1."""
         if _outside(self.bounds, x, y, yaw, grid, 0.0):
             warnings.warn(
                 f"tile at ({x:.1f}, {y:.1f}) m is entirely outside the cached map {self.bounds}; returning zeros",
@@ -323,6 +322,7 @@ class CityRaster:
             borderMode=cv2.BORDER_CONSTANT,
             borderValue=0,
         )
+        cv2.threshold(out, 127, 1, cv2.THRESH_BINARY, dst=out)  # half coverage -> 1
         return out.reshape(grid.height, grid.width, len(self.classes))
 
     def save(self, path: str | os.PathLike) -> None:

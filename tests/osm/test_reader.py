@@ -1,4 +1,5 @@
 import bz2
+import gzip
 import math
 
 import numpy as np
@@ -45,13 +46,14 @@ def small_files(tmp_path_factory):
     d = tmp_path_factory.mktemp("osm")
     xml = write_xml(d / "small.osm", SMALL)
     (d / "small.osm.bz2").write_bytes(bz2.compress(xml.read_bytes()))
+    (d / "small.osm.gz").write_bytes(gzip.compress(xml.read_bytes()))
     with osmium.SimpleWriter(str(d / "small.osm.pbf")) as writer:
         for obj in osmium.FileProcessor(str(xml)):
             writer.add(obj)
     return d
 
 
-@pytest.mark.parametrize("name", ["small.osm", "small.osm.bz2", "small.osm.pbf"])
+@pytest.mark.parametrize("name", ["small.osm", "small.osm.bz2", "small.osm.gz", "small.osm.pbf"])
 def test_small_file_rules_in_every_format(small_files, name):
     m = read_osm(small_files / name, "60.17,24.94", progress=False)
     s = m.stats

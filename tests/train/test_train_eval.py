@@ -18,6 +18,9 @@ TRAIN = {
     "ckpt_every": 4,
     "log_every": 2,
     "limit_val_batches": 2,
+    "accelerator": "cpu",
+    "devices": 1,
+    "strategy": "auto",
 }
 
 
@@ -138,3 +141,51 @@ def test_unknown_override_and_missing_checkpoint(trained, capsys):
     assert "did you mean 'train.steps'" in capsys.readouterr().err
     assert main(["eval", str(cfg_path), "--checkpoint", "/nonexistent.ckpt"]) == 1
     assert "does not exist" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_two_process_ddp_on_cpu(synth_root, tmp_path):
+    """Lightning DDP over gloo with 2 CPU processes, launched through the CLI as a user would."""
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    cfg_path = run_config(synth_root, tmp_path, steps=3, val_every=3, ckpt_every=3, limit_val_batches=1)
+    holo = shutil.which("holo", path=str(Path(sys.executable).parent))
+    cmd = [
+        holo,
+        "train",
+        str(cfg_path),
+        "--run-dir",
+        str(tmp_path / "ddp"),
+        "train.devices=2",
+        "train.strategy=ddp",
+    ]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "world_size: 2" in proc.stderr + proc.stdout or "MEMBER: 2/2" in proc.stderr + proc.stdout
+    ckpt = torch.load(tmp_path / "ddp" / "checkpoints" / "last.ckpt", weights_only=False)
+    assert ckpt["global_step"] == 3
+
+
+def test_nan_loss_stops_with_step_and_batch_and_keeps_last_good_checkpoint(synth_root, tmp_path, monkeypatch):
+    from holo.config import load_config
+    from holo.errors import HoloError
+    from holo.models.losses import HoloLoss
+    from holo.train.trainer import train
+
+    cfg = load_config(run_config(synth_root, tmp_path, steps=6, ckpt_every=2, val_every=100))
+    calls = {"n": 0}
+    forward = HoloLoss.forward
+
+    def poisoned(self, out, batch):
+        total, terms = forward(self, out, batch)
+        calls["n"] += 1
+        return (total * float("nan"), terms) if calls["n"] == 4 else (total, terms)
+
+    monkeypatch.setattr(HoloLoss, "forward", poisoned)
+    with pytest.raises(HoloError, match=r"non-finite loss nan at global step 3 .*samples \['"):
+        train(cfg, tmp_path / "nan")
+    last = torch.load(tmp_path / "nan" / "checkpoints" / "last.ckpt", weights_only=False)
+    assert last["global_step"] == 2

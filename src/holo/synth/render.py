@@ -8,6 +8,8 @@ step is vectorised over all rays of all cameras at once.
 from __future__ import annotations
 
 import functools
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import cv2
@@ -36,6 +38,11 @@ _CAR_PAINT = np.array(
 )
 _FAR = 1e4
 _FACES_PER_CAR = 12 * len(CAR_BOXES)
+
+
+@functools.cache
+def _pool(workers: int) -> ThreadPoolExecutor:
+    return ThreadPoolExecutor(workers, thread_name_prefix="holo-render")
 
 
 def fractal_noise(size: int, rng: np.random.Generator, beta: float = 2.0) -> np.ndarray:
@@ -115,13 +122,17 @@ def car_mesh(cars: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 class _Scene:
-    """An Embree scene over a mesh, with per-face class, albedo and facade data."""
+    """An Embree scene over one or more meshes; face ids run on across the meshes in order."""
 
-    def __init__(self, vertices: np.ndarray, faces: np.ndarray) -> None:
-        self.n_faces = len(faces)
+    def __init__(self, meshes: list[tuple[np.ndarray, np.ndarray]]) -> None:
+        meshes = [(v, f) for v, f in meshes if len(f)]
+        self.n_faces = sum(len(f) for _, f in meshes)
+        self.offsets = np.cumsum([0] + [len(f) for _, f in meshes])[:-1]
         self.scene = rtcore_scene.EmbreeScene()
-        if self.n_faces:
-            TriangleMesh(self.scene, vertices.astype(np.float32), faces.astype(np.int32))
+        for v, f in meshes:
+            TriangleMesh(self.scene, v.astype(np.float32), f.astype(np.int32))
+        if self.n_faces:  # the first query commits the scene: do it here, before threads share it
+            self.scene.run(np.zeros((1, 3), np.float32), np.array([[0, 0, 1]], np.float32))
 
     def hit(self, o: np.ndarray, d: np.ndarray, far: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """First hit within ``far``: distance (inf if none), face id (-1) and geometric normal."""
@@ -130,7 +141,9 @@ class _Scene:
             return np.full(n, np.inf, np.float32), np.full(n, -1, np.int64), np.zeros((n, 3), np.float32)
         res = self.scene.run(o.astype(np.float32), d.astype(np.float32), dists=far.astype(np.float32).copy(), output=1)
         prim = res["primID"].astype(np.int64)
-        t = np.where(prim >= 0, res["tfar"], np.inf).astype(np.float32)
+        hit = prim >= 0
+        prim[hit] += self.offsets[res["geomID"][hit]]
+        t = np.where(hit, res["tfar"], np.inf).astype(np.float32)
         return t, prim, res["Ng"].astype(np.float32)
 
     def occluded(self, o: np.ndarray, d: np.ndarray, far: float) -> np.ndarray:
@@ -158,7 +171,10 @@ class Renderer:
         walls = world.walls
         cv, cf, cp = car_mesh(parked_cars) if len(parked_cars) else (np.zeros((0, 3)), np.zeros((0, 3), int), [])
         self.n_wall_faces = len(walls.faces)
-        self.static = _Scene(np.concatenate([walls.vertices, cv]), np.concatenate([walls.faces, cf + len(walls.vertices)]))
+        self.static_mesh = (np.concatenate([walls.vertices, cv]).astype(np.float32),
+                            np.concatenate([walls.faces, cf + len(walls.vertices)]).astype(np.int32))
+        self.n_static_faces = len(self.static_mesh[1])
+        self.static = _Scene([self.static_mesh])
         nb = max(len(world.buildings), 1)
         self.facade = _FACADES[rng.integers(len(_FACADES), size=nb)] * rng.uniform(0.8, 1.2, (nb, 1))
         self.facade_f32 = self.facade.astype(np.float32)
@@ -173,6 +189,7 @@ class Renderer:
         h0, w0 = cameras[0].height, cameras[0].width
         self.sensor_noise = rng.standard_normal((h0 + h0 // 2, w0 + w0 // 2, 3), dtype=np.float32)
         self.noise_coarse = fractal_noise(512, rng, 2.2)
+        self.workers = max(1, min(len(os.sched_getaffinity(0)), 4))
         self.rays = np.concatenate([c.pixel_rays().reshape(-1, 3) for c in cameras]).astype(np.float32)
         self.origins = np.concatenate(
             [np.broadcast_to(c.translation, (c.width * c.height, 3)) for c in cameras]
@@ -206,17 +223,43 @@ class Renderer:
         rot = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]], f32)
         d = self.rays @ rot.T
         o = self.origins @ rot.T + np.array([pose[0], pose[1], 0.0], f32)
+        dyn_v, dyn_f, dyn_p = car_mesh(traffic) if len(traffic) else (np.zeros((0, 3)), np.zeros((0, 3), int), [])
+        # One scene per frame with the traffic: rebuilding the BVH (tens of ms) is cheaper than a second pass.
+        scene = _Scene([self.static_mesh, (dyn_v, dyn_f)]) if len(traffic) else self.static
+        paint = _CAR_PAINT[np.asarray(traffic_paint, int) % len(_CAR_PAINT)]
+        # numpy releases the GIL in its kernels, so shading chunks of rays in threads uses every core.
+        bounds = np.linspace(0, len(d), self.workers + 1).astype(int)
+        parts = list(_pool(self.workers).map(
+            lambda k: self._shade(o[bounds[k]:bounds[k + 1]], d[bounds[k]:bounds[k + 1]], scene,
+                                  np.asarray(dyn_p, int), paint, pose, light, ground),
+            range(self.workers),
+        ))
+        col = np.concatenate([c for c, _ in parts])
+        sem = np.concatenate([m for _, m in parts])
+        return self._develop(col, sem, light, rng)
+
+    def _shade(
+        self,
+        o: np.ndarray,
+        d: np.ndarray,
+        scene: _Scene,
+        dyn_p: np.ndarray,
+        traffic_paint: np.ndarray,
+        pose: np.ndarray,
+        light: Lighting,
+        ground: GroundRaster,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Trace and shade rays (world origins ``o`` and directions ``d``): linear RGB and class per ray."""
+        f32 = np.float32
+        c, s = np.cos(pose[2]), np.sin(pose[2])
         n = len(d)
         down = d[:, 2] < -1e-6
         t_ground = np.full(n, np.inf, f32)
         t_ground[down] = -o[down, 2] / d[down, 2]
         far = np.minimum(t_ground, f32(_FAR))
-        t_s, f_s, n_s = self.static.hit(o, d, far)
-        dyn_v, dyn_f, dyn_p = car_mesh(traffic) if len(traffic) else (np.zeros((0, 3)), np.zeros((0, 3), int), [])
-        dynamic = _Scene(dyn_v, dyn_f)
-        t_d, f_d, n_d = dynamic.hit(o, d, far)
-        t = np.minimum(np.minimum(t_s, t_d), t_ground)
-        kind = np.select([t == np.inf, t == t_ground, t == t_s], [0, 1, 2], 3).astype(np.uint8)
+        t_m, f_m, n_m = scene.hit(o, d, far)
+        t = np.minimum(t_m, t_ground)
+        kind = np.select([t == np.inf, t == t_ground], [0, 1], 2).astype(np.uint8)  # sky, ground, mesh
         hit = kind > 0
         t0 = np.where(hit, t, f32(0))
         p = o + d * t0[:, None]
@@ -239,8 +282,8 @@ class Renderer:
         spec[g] = f32(light.wet) * np.where(gc == CLASSES["terrain"], f32(0.1), f32(1.0))
 
         # Walls: facade colour per building, a window grid in facade coordinates (along-wall u, height z).
-        ws = np.flatnonzero((kind == 2) & (f_s < self.n_wall_faces))
-        fw = f_s[ws]
+        ws = np.flatnonzero((kind == 2) & (f_m < self.n_wall_faces))
+        fw = f_m[ws]
         sem[ws] = CLASSES["building"]
         b = self.world.walls.face_building[fw]
         u = self.face_s0[fw] + np.einsum("ij,ij->i", p[ws, :2] - self.face_p0[fw], self.face_dir[fw])
@@ -258,14 +301,15 @@ class Renderer:
             emissive[ws[lit]] = (0.9, 0.7, 0.4)
 
         # Cars: paint on the body, dark glass on the cabin.
-        traffic_paint = _CAR_PAINT[np.asarray(traffic_paint, int) % len(_CAR_PAINT)]
-        for mask, faces, part, paint, base in (
-            ((kind == 2) & (f_s >= self.n_wall_faces), f_s, self.parked_part, self.parked_paint, self.n_wall_faces),
-            (kind == 3, f_d, np.asarray(dyn_p, int), traffic_paint, 0),
+        mesh = kind == 2
+        for mask, part, paint, base in (
+            (mesh & (f_m >= self.n_wall_faces) & (f_m < self.n_static_faces), self.parked_part, self.parked_paint,
+             self.n_wall_faces),
+            (mesh & (f_m >= self.n_static_faces), dyn_p, traffic_paint, self.n_static_faces),
         ):
             if not mask.any():
                 continue
-            fi = faces[mask] - base
+            fi = f_m[mask] - base
             cabin = part[fi] == 1
             albedo[mask] = np.where(cabin[:, None], f32([0.04, 0.05, 0.06]), paint[fi // _FACES_PER_CAR])
             spec[mask] = np.where(cabin, f32(0.7), f32(0.3))
@@ -274,8 +318,8 @@ class Renderer:
         # Normals: up on the ground, the geometric normal facing the camera on meshes.
         normal = np.zeros((n, 3), f32)
         normal[g] = (0.0, 0.0, 1.0)
-        mi = np.flatnonzero(kind >= 2)
-        nm = np.where((kind[mi] == 2)[:, None], n_s[mi], n_d[mi])
+        mi = np.flatnonzero(mesh)
+        nm = n_m[mi]
         nm *= (-np.sign(np.einsum("ij,ij->i", nm, d[mi])) / np.maximum(np.linalg.norm(nm, axis=1), 1e-9))[:, None]
         normal[mi] = nm
 
@@ -285,7 +329,7 @@ class Renderer:
         if len(li):  # shadow rays towards the sun, any-hit
             so = p[li] + normal[li] * f32(0.02)
             sd = np.ascontiguousarray(np.broadcast_to(sun, so.shape))
-            lam[li[self.static.occluded(so, sd, 500.0) | dynamic.occluded(so, sd, 500.0)]] = 0.0
+            lam[li[scene.occluded(so, sd, 500.0)]] = 0.0
         col = albedo * (light.ambient_rgb.astype(f32) + lam[:, None] * light.sun_rgb.astype(f32))
         if light.headlights:
             lo = np.array([pose[0] + 3.5 * c, pose[1] + 3.5 * s, 0.7], f32)
@@ -301,7 +345,7 @@ class Renderer:
         col = col * fog + light.sky_horizon.astype(f32) * (1 - fog)
         sky = np.flatnonzero(~hit)
         col[sky] = self._sky(d[sky], light)
-        return self._develop(col, sem, light, rng)
+        return col, sem
 
     def _develop(self, colour: np.ndarray, sem: np.ndarray, light: Lighting, rng: np.random.Generator) -> Frame:
         """Tone-map, add rain streaks and sensor noise, and split the rays back into camera images."""

@@ -72,7 +72,7 @@ class Localizer:
                 if origin is None:
                     raise InputError(f"an origin (city name or 'LAT,LON') is needed to align {osm}")
                 osm = read_osm(osm, resolve_origin(origin), progress=False)
-            self._rasters[key] = CityRaster.build(osm, self.map_grid.mpp, road_width_m=None, oversample=2)
+            self._rasters[key] = CityRaster.build(osm, self.map_grid.mpp, road_width_m=None)
         return self._rasters[key]
 
     def _check(self, name: str, a: np.ndarray, shape: tuple) -> np.ndarray:

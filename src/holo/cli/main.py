@@ -15,7 +15,15 @@ from holo import __version__
 from holo.errors import HoloError
 
 #: Sub-command modules, in the order they are listed by ``holo --help``.
-COMMAND_MODULES: list[str] = ["holo.cli.demo", "holo.cli.data", "holo.cli.train", "holo.cli.export", "holo.cli.synth", "holo.cli.osm"]
+COMMAND_MODULES: list[str] = [
+    "holo.cli.demo",
+    "holo.cli.osm",
+    "holo.cli.synth",
+    "holo.cli.data",
+    "holo.cli.train",
+    "holo.cli.localize",
+    "holo.cli.export",
+]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -91,10 +91,7 @@ class MapProvider:
                 source, classes = polygons_as_map(lm.hd_drivable, osm), ("building",)
             else:
                 source, classes = osm, ("road", "building")
-            # Targets need no sub-pixel edges; only the 1 px line map input is oversampled.
-            raster = CityRaster.build(
-                source, mpp, road_width_m=width, classes=classes, oversample=2 if kind == "input" else 1
-            )
+            raster = CityRaster.build(source, mpp, road_width_m=width, classes=classes)
             self.cache_dir.mkdir(parents=True, exist_ok=True)
             raster.save(path)
         self._rasters[key] = raster

@@ -1,0 +1,74 @@
+"""``holo localize --checkpoint CKPT --data DATAROOT --sample TOKEN|INDEX [--out fig.png]``."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+import torch
+from omegaconf import OmegaConf
+
+from holo.errors import InputError
+
+
+def _localize(args: argparse.Namespace) -> int:
+    from holo.config import grids
+    from holo.data.datamodule import build_dataset
+    from holo.data.dataset import collate
+    from holo.metrics import pose_errors
+    from holo.train.evaluate import load_checkpoint
+    from holo.train.module import world_poses
+    from holo.viz.localization import localization_figure
+
+    module, cfg = load_checkpoint(args.checkpoint)
+    OmegaConf.update(cfg, "data.dataroot", args.data)
+    OmegaConf.update(cfg, "data.cache_dir", None)
+    if args.version:
+        OmegaConf.update(cfg, "data.version", args.version)
+    ds = build_dataset(cfg, args.split, train=False)
+    tokens = [f.token for f in ds.frames]
+    if args.sample in tokens:
+        index = tokens.index(args.sample)
+    elif args.sample.isdigit() and int(args.sample) < len(ds):
+        index = int(args.sample)
+    else:
+        raise InputError(
+            f"--sample {args.sample!r} is neither a sample token nor an index below {len(ds)} of split '{args.split}'"
+        )
+    sample = ds[index]
+    batch = collate([sample])
+    with torch.inference_mode():
+        out = module(batch)
+    est = world_poses(batch["pose_prior"], out["pose_tile"][-1])[0]
+    gt, prior = batch["pose_gt"][0], batch["pose_prior"][0]
+    fmt = lambda p: f"x {p[0]:.2f} m, y {p[1]:.2f} m, yaw {math.degrees(p[2]):.2f}°"  # noqa: E731
+    print(f"sample {index} ({ds.frames[index].token}, {ds.frames[index].location})")
+    print(f"  prior     {fmt(prior.tolist())}")
+    print(f"  estimate  {fmt(est.tolist())}")
+    print(f"  truth     {fmt(gt.tolist())}")
+    for name, p in (("prior", prior), ("estimate", est)):
+        e = pose_errors(p[None], gt[None])
+        print(
+            f"  {name} error: {e.position_m[0]:.2f} m (lateral {e.lateral_m[0]:.2f}, longitudinal "
+            f"{e.longitudinal_m[0]:.2f}), {e.orientation_deg[0]:.2f}°"
+        )
+    if args.out:
+        bev, map_grid = grids(cfg)
+        e = pose_errors(est[None], gt[None])
+        title = f"{ds.frames[index].token}: error {e.position_m[0]:.2f} m, {e.orientation_deg[0]:.2f}°"
+        path = localization_figure(
+            sample, out, bev, map_grid, [c.name for c in ds.frames[index].cameras], args.out, title
+        )
+        print(f"  figure: {path}")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("localize", help="localize one sample of a dataset and draw it")
+    p.add_argument("--checkpoint", required=True)
+    p.add_argument("--data", required=True, help="a nuScenes(-format) dataroot")
+    p.add_argument("--version", help="table version (default: the checkpoint's)")
+    p.add_argument("--sample", required=True, help="sample token or index in the split")
+    p.add_argument("--split", default="val")
+    p.add_argument("--out", help="write the qualitative figure here (.png)")
+    p.set_defaults(func=_localize)

@@ -1,0 +1,73 @@
+"""The paper's qualitative figure: cameras, BEV before/after warping by the estimated homography, and the
+map tile with the true (green) and estimated (blue) poses and the path of the iterates."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import matplotlib.pyplot as plt
+import numpy as np
+import torch
+
+from holo.geometry import GridSpec
+from holo.viz.common import denormalize, layers_rgb, pose_arrow, save_figure
+
+
+def warp_to_tile(bev: np.ndarray, h: np.ndarray, map_grid: GridSpec) -> np.ndarray:
+    """Warp [C, Hb, Wb] BEV layers into the tile with the BEV px -> tile px homography ``h``."""
+    # cv2 samples at integer pixel centres; holo's pixel centres are at +0.5.
+    shift = np.array([[1.0, 0, -0.5], [0, 1, -0.5], [0, 0, 1]])
+    h_cv = shift @ h @ np.linalg.inv(shift)
+    return np.stack(
+        [cv2.warpPerspective(c.astype(np.float32), h_cv, (map_grid.width, map_grid.height)) for c in bev]
+    )
+
+
+def localization_figure(
+    sample: dict,
+    out: dict,
+    bev_grid: GridSpec,
+    map_grid: GridSpec,
+    camera_names: list[str],
+    path: str | Path,
+    title: str = "",
+) -> Path:
+    """Write the qualitative figure of one sample (batch index 0 of ``sample`` and ``out``)."""
+    n = sample["images"].shape[0]
+    fig = plt.figure(figsize=(18, 8.2))
+    gs = fig.add_gridspec(2, 12, height_ratios=[1, 2.6])
+    for i in range(n):
+        ax = fig.add_subplot(gs[0, 2 * i : 2 * i + 2])
+        ax.imshow(denormalize(sample["images"][i]))
+        ax.set_title(camera_names[i], fontsize=8)
+        ax.axis("off")
+    bev_prob = torch.sigmoid(out["bev_logits"][0].float()).cpu().numpy()
+    h_est = out["homography"][-1][0].double().cpu().numpy()
+    warped = warp_to_tile(bev_prob, h_est, map_grid)
+    for k, (img, name) in enumerate(
+        [(bev_prob, "BEV segmentation (predicted)"), (warped, "BEV warped by the estimated H")]
+    ):
+        ax = fig.add_subplot(gs[1, 3 * k : 3 * k + 3])
+        ax.imshow(layers_rgb(img), interpolation="nearest")
+        ax.set_title(name, fontsize=9)
+        ax.axis("off")
+    ax = fig.add_subplot(gs[1, 6:12])
+    tile = layers_rgb(sample["map"])
+    tile[..., 2] = np.clip(
+        tile[..., 2] * (1 - 0.5 * warped[0]) + 0.5 * warped[0], 0, 1
+    )  # blue tint: warped road
+    ax.imshow(tile, interpolation="nearest")
+    path_uv = np.array([map_grid.metric_to_pixel(p[0, :2].double().cpu()).numpy() for p in out["pose_tile"]])
+    path_uv = np.vstack([map_grid.metric_to_pixel(torch.zeros(2, dtype=torch.float64)).numpy(), path_uv])
+    ax.plot(
+        path_uv[:, 0], path_uv[:, 1], "o-", color="royalblue", ms=3, lw=1, label="iterates (from the prior)"
+    )
+    pose_arrow(ax, map_grid, sample["pose_gt_tile"].tolist(), "green", label="ground truth")
+    pose_arrow(ax, map_grid, out["pose_tile"][-1][0].tolist(), "blue", label="estimate")
+    ax.legend(loc="lower right", fontsize=8)
+    ax.set_title("SD map tile at the prior, with the warped BEV road (blue tint)", fontsize=9)
+    ax.axis("off")
+    if title:
+        fig.suptitle(title, fontsize=11)
+    return save_figure(fig, path)

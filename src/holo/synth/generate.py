@@ -123,7 +123,7 @@ def generate(
     # Parked cars must leave every ego drive free (the cameras sit inside the ego's own footprint).
     parked = world.parked_cars
     if len(parked):
-        path = shapely.union_all([shapely.LineString(d.xy).buffer(1.6) for d in drives])
+        path = shapely.union_all([shapely.LineString(d.xy).buffer(2.0) for d in drives])
         shapely.prepare(path)
         parked = parked[~shapely.intersects(path, car_footprints(parked))]
     renderer = Renderer(world, cams, parked, cfg.seed)

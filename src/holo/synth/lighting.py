@@ -27,6 +27,7 @@ class Lighting:
     headlights: bool
     lit_windows: float  # fraction of windows glowing
     rain_streaks: float  # 0 none .. 1 heavy
+    shadows: bool = True  # hard sun shadows (not under an overcast sky or moonlight)
 
     def to_json(self) -> dict:
         return {k: (v.round(6).tolist() if isinstance(v, np.ndarray) else v) for k, v in self.__dict__.items()}
@@ -58,8 +59,8 @@ def sample_lighting(rng: np.random.Generator, condition: str | None = None) -> L
     if condition == "night":
         return Lighting(condition, _sun(rng.uniform(20, 50), azim), np.array([0.03, 0.035, 0.05]) * j,
                         np.array([0.015, 0.015, 0.025]), np.array([0.005, 0.007, 0.02]), np.array([0.03, 0.028, 0.04]),
-                        rng.uniform(0.003, 0.006), 2.0, 5.0, 0.0, True, 0.5, 0.0)
+                        rng.uniform(0.003, 0.006), 2.0, 5.0, 0.0, True, 0.5, 0.0, False)
     return Lighting(condition, _sun(rng.uniform(30, 60), azim), np.array([0.35, 0.36, 0.38]) * j,
                     np.array([0.5, 0.52, 0.55]), np.array([0.45, 0.47, 0.5]), np.array([0.6, 0.62, 0.64]),
                     rng.uniform(0.006, 0.012), 1.0, 3.0, rng.uniform(0.5, 1.0), rng.random() < 0.3, 0.1,
-                    rng.uniform(0.3, 1.0))
+                    rng.uniform(0.3, 1.0), False)

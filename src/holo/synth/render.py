@@ -326,7 +326,7 @@ class Renderer:
         sun = light.sun_dir.astype(f32)
         lam = np.clip(normal @ sun, 0.0, 1.0) * hit
         li = np.flatnonzero(lam > 0)
-        if len(li):  # shadow rays towards the sun, any-hit
+        if len(li) and light.shadows:  # shadow rays towards the sun, any-hit
             so = p[li] + normal[li] * f32(0.02)
             sd = np.ascontiguousarray(np.broadcast_to(sun, so.shape))
             lam[li[scene.occluded(so, sd, 500.0)]] = 0.0

@@ -31,3 +31,12 @@ def synth_root(tmp_path_factory) -> Path:
     )
     out = tmp_path_factory.mktemp("synth") / "root"
     return generate(out, src.world, src.origin, src.location, cfg, world_info=src.info, progress=False)
+
+
+@pytest.fixture(scope="session")
+def camera_checkpoint(synth_root, tmp_path_factory):
+    """A freshly initialised camera model (configs/holo_synth_cpu.yaml) pointed at the synthetic data."""
+    from holo_testing import synth_config
+
+    cfg = synth_config(synth_root)
+    return save_checkpoint(cfg, tmp_path_factory.mktemp("ckpt") / "camera.ckpt"), cfg

@@ -54,9 +54,8 @@ def localization_figure(
         ax.axis("off")
     ax = fig.add_subplot(gs[1, 6:12])
     tile = layers_rgb(sample["map"])
-    tile[..., 2] = np.clip(
-        tile[..., 2] * (1 - 0.5 * warped[0]) + 0.5 * warped[0], 0, 1
-    )  # blue tint: warped road
+    a = 0.4 * np.clip(warped[0], 0, 1)[..., None]  # the warped BEV road, blended in blue
+    tile = tile * (1 - a) + np.array([0.2, 0.4, 1.0]) * a
     ax.imshow(tile, interpolation="nearest")
     path_uv = np.array([map_grid.metric_to_pixel(p[0, :2].double().cpu()).numpy() for p in out["pose_tile"]])
     path_uv = np.vstack([map_grid.metric_to_pixel(torch.zeros(2, dtype=torch.float64)).numpy(), path_uv])
@@ -66,7 +65,7 @@ def localization_figure(
     pose_arrow(ax, map_grid, sample["pose_gt_tile"].tolist(), "green", label="ground truth")
     pose_arrow(ax, map_grid, out["pose_tile"][-1][0].tolist(), "blue", label="estimate")
     ax.legend(loc="lower right", fontsize=8)
-    ax.set_title("SD map tile at the prior, with the warped BEV road (blue tint)", fontsize=9)
+    ax.set_title("SD map tile at the prior, warped BEV road in blue", fontsize=9)
     ax.axis("off")
     if title:
         fig.suptitle(title, fontsize=11)

@@ -1,0 +1,72 @@
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from holo import Localizer
+from holo.data.datamodule import build_dataset
+from holo.data.dataset import collate
+from holo.errors import InputError
+from holo.train.module import world_poses
+
+
+@pytest.fixture(scope="module")
+def setup(camera_checkpoint):
+    ckpt, cfg = camera_checkpoint
+    loc = Localizer.from_checkpoint(ckpt)
+    ds = build_dataset(cfg, "val", train=False)
+    return loc, ds
+
+
+def _inputs(ds, i):
+    f = ds.frames[i]
+    imgs = [cv2.cvtColor(cv2.imread(str(c.image_path)), cv2.COLOR_BGR2RGB) for c in f.cameras]
+    k = np.stack([c.intrinsics for c in f.cameras])
+    r = np.stack([c.sensor2ego_rot for c in f.cameras])
+    t = np.stack([c.sensor2ego_trans for c in f.cameras])
+    return imgs, k, r, t
+
+
+def test_localizer_matches_the_evaluation_pipeline(setup):
+    loc, ds = setup
+    sample = ds[0]
+    imgs, k, r, t = _inputs(ds, 0)
+    lm = ds.adapter.location_maps(ds.frames[0].location, with_hd=False)
+    res = loc.localize(imgs, k, r, t, sample["pose_prior"].numpy(), lm.osm_path, origin=lm.origin)
+    assert res.pose.shape == (1, 3) and np.isfinite(res.pose).all()
+    assert res.per_iteration.shape == (1, 6, 3) and res.homography.shape == (1, 3, 3)
+    assert 0 < res.confidence[0] <= 1
+    with torch.inference_mode():
+        batch = collate([sample])
+        out = loc.model(batch)
+    ref = world_poses(batch["pose_prior"], out["pose_tile"][-1]).numpy()
+    np.testing.assert_allclose(res.pose, ref, atol=1e-3)
+    # Batched: two rigs at once give the same answers as one at a time.
+    imgs1, k1, r1, t1 = _inputs(ds, 1)
+    two = loc.localize(
+        [imgs, imgs1],
+        np.stack([k, k1]),
+        np.stack([r, r1]),
+        np.stack([t, t1]),
+        np.stack([sample["pose_prior"].numpy(), ds[1]["pose_prior"].numpy()]),
+        lm.osm_path,
+        lm.origin,
+    )
+    np.testing.assert_allclose(two.pose[0], res.pose[0], atol=1e-3)
+
+
+def test_localizer_bad_input(setup):
+    loc, ds = setup
+    imgs, k, r, t = _inputs(ds, 0)
+    lm = ds.adapter.location_maps(ds.frames[0].location, with_hd=False)
+    prior = ds[0]["pose_prior"].numpy()
+    with pytest.raises(InputError, match="expected 6 camera images"):
+        loc.localize(imgs[:5], k, r, t, prior, lm.osm_path, lm.origin)
+    with pytest.raises(InputError, match=r"intrinsics must be \[6, 3, 3\]"):
+        loc.localize(imgs, k[:5], r, t, prior, lm.osm_path, lm.origin)
+    with pytest.raises(InputError, match="outside the OSM map"):
+        loc.localize(imgs, k, r, t, prior + np.array([50_000.0, 0, 0]), lm.osm_path, lm.origin)
+    with pytest.raises(InputError, match="uint8"):
+        loc.localize([i.astype(np.float32) for i in imgs], k, r, t, prior, lm.osm_path, lm.origin)
+    with pytest.raises(InputError, match="origin"):
+        loc.localize(imgs, k, r, t, prior, lm.osm_path)  # a file needs an origin to be aligned

@@ -187,7 +187,6 @@ def test_helsinki_dataset_geometry(tmp_path):
     from pathlib import Path
 
     from conftest import small_config
-
     from holo.synth.generate import generate
     from holo.synth.sources import from_osm
     from holo.synth.world import WorldConfig
@@ -212,3 +211,34 @@ def test_helsinki_dataset_geometry(tmp_path):
     hits, total = _check_points(nusc, root, cfg, np.c_[xy, np.zeros(len(xy))],
                                 [CLASSES["road"], CLASSES["lane_marking"]], mesh, rng)
     assert total > 500 and hits / total >= 0.95, (hits, total)
+
+
+def test_car_annotations_match_the_renders(busy_dataset):
+    root, _, cfg = busy_dataset
+    nusc = _load(root, cfg)
+    assert nusc.sample_annotation and nusc.instance
+    for inst in nusc.instance:
+        tokens, t = [], inst["first_annotation_token"]
+        while t:
+            tokens.append(t)
+            t = nusc.get("sample_annotation", t)["next"]
+        assert len(tokens) == inst["nbr_annotations"] and tokens[-1] == inst["last_annotation_token"]
+    w, h = cfg.image_size
+    checked = on_car = 0
+    for ann in nusc.sample_annotation:
+        assert nusc.get("attribute", ann["attribute_tokens"][0])["name"] in ("vehicle.moving", "vehicle.parked")
+        if ann["visibility_token"] != "4":
+            continue
+        sample = nusc.get("sample", ann["sample_token"])
+        box = nusc.get_box(ann["token"])
+        seen = False
+        for ch in CAMERA_CHANNELS:
+            sd = nusc.get("sample_data", sample["data"][ch])
+            uv, depth, _, _ = _project(nusc, sd, box.center[None])
+            u, v = np.rint(uv[0]).astype(int)
+            if depth[0] > 1.0 and 0 <= u < w and 0 <= v < h:
+                sem = cv2.imread(str(root / "holo" / "semantic" / ch / f"{sd['token']}.png"), cv2.IMREAD_UNCHANGED)
+                seen |= bool(sem[v, u] == CLASSES["car"])
+        checked += 1
+        on_car += seen
+    assert checked >= 5 and on_car / checked >= 0.9, (on_car, checked)

@@ -12,6 +12,7 @@ import shapely
 from tqdm import tqdm
 
 from holo.errors import InputError
+from holo.synth.annotate import CAR_SIZE, car_visibility, visibility_level
 from holo.synth.lighting import CONDITIONS, sample_lighting
 from holo.synth.nuscenes_writer import (
     MapExpansion,
@@ -49,6 +50,7 @@ class SynthConfig:
     view_margin_m: float = 150.0
     jpeg_quality: int = 90
     conditions: tuple[str, ...] = tuple(CONDITIONS)
+    annotate_radius_m: float = 50.0
 
     def __post_init__(self) -> None:
         w, h = self.image_size
@@ -77,6 +79,23 @@ def _encode(ext: str, img: np.ndarray, params: list[int]) -> bytes:
     if not ok:
         raise RuntimeError(f"OpenCV could not encode a {img.shape} image as {ext}")
     return buf.tobytes()
+
+
+def _annotate(tables: NuScenesTables, sample: dict, frame, cams, pose: np.ndarray, parked: np.ndarray,
+              others: np.ndarray, keep: np.ndarray, scene: int, radius: float) -> None:
+    """Boxes of the parked and (shown) moving cars within ``radius`` whose silhouette reaches a camera."""
+    moving = np.flatnonzero(keep)
+    cars = np.concatenate([parked, others[moving]]).reshape(-1, 3)
+    ids = np.arange(len(cars))  # the renderer's car ids: parked first, then the shown traffic
+    near = np.hypot(cars[:, 0] - pose[0], cars[:, 1] - pose[1]) <= radius
+    vis, sil = car_visibility(frame.car, cams, pose, cars[near], ids[near])
+    for j, v, si in zip(np.flatnonzero(near), vis, sil, strict=True):
+        if si == 0:
+            continue
+        parked_car = j < len(parked)
+        key = (scene, "parked", int(j)) if parked_car else (scene, "moving", int(moving[j - len(parked)]))
+        tables.add_car(sample, key, cars[j], CAR_SIZE, visibility_level(v / si),
+                       "vehicle.parked" if parked_car else "vehicle.moving")
 
 
 def _traffic(world: World, ego: Trajectory, n: int, cfg: DriveConfig, rng: np.random.Generator) -> list[Trajectory]:
@@ -151,6 +170,7 @@ def generate(
                 ego_box = car_footprints(pose[None])[0].buffer(1.0)
                 keep = ~shapely.intersects(car_footprints(others), ego_box) if len(others) else np.zeros(0, bool)
                 frame = renderer.render(pose, others[keep], paint[keep], light, ground, _scene_rng(cfg.seed, 2, i, k))
+                _annotate(tables, sample, frame, cams, pose, parked, others, keep, i, cfg.annotate_radius_m)
                 for c, cam in enumerate(cams):
                     fname = f"samples/{cam.channel}/{name}__{cam.channel}__{sample['timestamp']}.jpg"
                     jpg = _encode(".jpg", frame.rgb[c][..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, cfg.jpeg_quality])

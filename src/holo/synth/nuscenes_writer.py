@@ -171,8 +171,14 @@ class NuScenesTables:
         self.t: dict[str, list[dict]] = {k: [] for k in (
             "attribute", "calibrated_sensor", "category", "ego_pose", "instance", "log", "map", "sample",
             "sample_annotation", "sample_data", "scene", "sensor", "visibility")}
-        self.t["category"].append({"token": self.tok(), "name": "vehicle.car",
+        self.car_category = self.tok()
+        self.t["category"].append({"token": self.car_category, "name": "vehicle.car",
                                    "description": "Vehicle designed primarily for personal use.", "index": 0})
+        self.attributes = {name: self.tok() for name in ("vehicle.moving", "vehicle.parked")}
+        self.t["attribute"] = [{"token": t, "name": n, "description": n.split(".")[1]}
+                               for n, t in self.attributes.items()]
+        self.instances: dict[object, dict] = {}
+        self._last_ann: dict[object, dict] = {}
         self.t["visibility"] = [{"token": t, "level": lv, "description": f"visibility of whole object is {lv}"}
                                 for t, lv in _VISIBILITY]
         self.calib: dict[str, str] = {}
@@ -226,6 +232,30 @@ class NuScenesTables:
         if prev:
             prev["next"] = rec["token"]
         self.t["sample_data"].append(rec)
+        return rec
+
+    def add_car(self, sample: dict, key: object, pose: np.ndarray, size: tuple[float, float, float],
+                visibility: str, attribute: str) -> dict:
+        """Annotate a car (instance ``key``, unique per scene) at world ``pose`` (x, y, yaw) in ``sample``."""
+        inst = self.instances.get(key)
+        if inst is None:
+            inst = {"token": self.tok(), "category_token": self.car_category, "nbr_annotations": 0,
+                    "first_annotation_token": "", "last_annotation_token": ""}
+            self.instances[key] = inst
+            self.t["instance"].append(inst)
+        rec = {"token": self.tok(), "sample_token": sample["token"], "instance_token": inst["token"],
+               "visibility_token": visibility, "attribute_tokens": [self.attributes[attribute]],
+               "translation": [float(pose[0]), float(pose[1]), size[2] / 2], "size": list(size),
+               "rotation": yaw_quaternion(float(pose[2])), "prev": inst["last_annotation_token"], "next": "",
+               "num_lidar_pts": 0, "num_radar_pts": 0}
+        if inst["last_annotation_token"]:
+            self._last_ann[key]["next"] = rec["token"]
+        else:
+            inst["first_annotation_token"] = rec["token"]
+        inst["last_annotation_token"] = rec["token"]
+        inst["nbr_annotations"] += 1
+        self._last_ann[key] = rec
+        self.t["sample_annotation"].append(rec)
         return rec
 
     def write(self, version_dir: Path) -> None:

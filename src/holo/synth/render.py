@@ -156,10 +156,14 @@ class _Scene:
 
 @dataclass
 class Frame:
-    """One sample rendered by every camera: RGB [C, H, W, 3] uint8 and classes [C, H, W] uint8."""
+    """One sample rendered by every camera: RGB [C, H, W, 3] uint8, classes [C, H, W] uint8 and car ids.
+
+    ``car`` [C, H, W] int32 is -1 off cars, k for parked car k and ``n_parked + j`` for moving car j.
+    """
 
     rgb: np.ndarray
     semantic: np.ndarray
+    car: np.ndarray
 
 
 class Renderer:
@@ -184,6 +188,7 @@ class Renderer:
         self.face_p0 = walls.face_p0.astype(np.float32)
         self.face_dir = walls.face_dir.astype(np.float32)
         self.parked_part = np.asarray(cp, int)
+        self.n_parked = len(parked_cars)
         self.parked_paint = _CAR_PAINT[rng.integers(len(_CAR_PAINT), size=len(parked_cars))]
         self.noise_fine = fractal_noise(512, rng, 1.2)
         h0, w0 = cameras[0].height, cameras[0].width
@@ -234,9 +239,10 @@ class Renderer:
                                   np.asarray(dyn_p, int), paint, pose, light, ground),
             range(self.workers),
         ))
-        col = np.concatenate([c for c, _ in parts])
-        sem = np.concatenate([m for _, m in parts])
-        return self._develop(col, sem, light, rng)
+        col = np.concatenate([c for c, _, _ in parts])
+        sem = np.concatenate([m for _, m, _ in parts])
+        car = np.concatenate([k for _, _, k in parts])
+        return self._develop(col, sem, car, light, rng)
 
     def _shade(
         self,
@@ -248,8 +254,8 @@ class Renderer:
         pose: np.ndarray,
         light: Lighting,
         ground: GroundRaster,
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Trace and shade rays (world origins ``o`` and directions ``d``): linear RGB and class per ray."""
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Trace and shade rays (world origins ``o`` and directions ``d``): linear RGB, class and car id per ray."""
         f32 = np.float32
         c, s = np.cos(pose[2]), np.sin(pose[2])
         n = len(d)
@@ -265,6 +271,7 @@ class Renderer:
         p = o + d * t0[:, None]
 
         sem = np.zeros(n, np.uint8)
+        car = np.full(n, -1, np.int32)
         albedo = np.zeros((n, 3), f32)
         spec = np.zeros(n, f32)
         emissive = np.zeros((n, 3), f32)
@@ -302,10 +309,10 @@ class Renderer:
 
         # Cars: paint on the body, dark glass on the cabin.
         mesh = kind == 2
-        for mask, part, paint, base in (
+        for mask, part, paint, base, first_id in (
             (mesh & (f_m >= self.n_wall_faces) & (f_m < self.n_static_faces), self.parked_part, self.parked_paint,
-             self.n_wall_faces),
-            (mesh & (f_m >= self.n_static_faces), dyn_p, traffic_paint, self.n_static_faces),
+             self.n_wall_faces, 0),
+            (mesh & (f_m >= self.n_static_faces), dyn_p, traffic_paint, self.n_static_faces, self.n_parked),
         ):
             if not mask.any():
                 continue
@@ -314,6 +321,7 @@ class Renderer:
             albedo[mask] = np.where(cabin[:, None], f32([0.04, 0.05, 0.06]), paint[fi // _FACES_PER_CAR])
             spec[mask] = np.where(cabin, f32(0.7), f32(0.3))
             sem[mask] = CLASSES["car"]
+            car[mask] = first_id + fi // _FACES_PER_CAR
 
         # Normals: up on the ground, the geometric normal facing the camera on meshes.
         normal = np.zeros((n, 3), f32)
@@ -345,9 +353,11 @@ class Renderer:
         col = col * fog + light.sky_horizon.astype(f32) * (1 - fog)
         sky = np.flatnonzero(~hit)
         col[sky] = self._sky(d[sky], light)
-        return col, sem
+        return col, sem, car
 
-    def _develop(self, colour: np.ndarray, sem: np.ndarray, light: Lighting, rng: np.random.Generator) -> Frame:
+    def _develop(
+        self, colour: np.ndarray, sem: np.ndarray, car: np.ndarray, light: Lighting, rng: np.random.Generator
+    ) -> Frame:
         """Tone-map, add rain streaks and sensor noise, and split the rays back into camera images."""
         cam = self.cameras[0]
         shape = (len(self.cameras), cam.height, cam.width)
@@ -365,4 +375,4 @@ class Renderer:
         noise = np.stack([self.sensor_noise[y : y + shape[1], x : x + shape[2]] for y, x in zip(oy, ox, strict=True)])
         img = img * 255.0 + noise * np.float32(light.noise_sigma)
         rgb = np.clip(img, 0, 255).astype(np.uint8)
-        return Frame(rgb, sem.reshape(shape))
+        return Frame(rgb, sem.reshape(shape), car.reshape(shape))

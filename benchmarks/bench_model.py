@@ -4,7 +4,8 @@ FLOPs are counted by ``torch.utils.flop_counter.FlopCounterMode`` on the forward
 (multiply and add counted separately; ``GMACs`` = FLOPs / 2 is the unit that thop/fvcore, and most
 papers, call "GFLOPs"). Only the forward pass is counted: torch's backward formula for grouped
 (depthwise) convolutions overcounts, and inference cost is what the paper's table compares. Sampling
-(grid_sample), pooling and element-wise ops are not counted by either tool.
+(grid_sample), pooling, softmax and element-wise ops are not counted by either tool. The CPU
+attention kernel gets the formula torch uses for its CUDA attention kernels.
 
     python benchmarks/bench_model.py [--config configs/holo_nuscenes.yaml] [--threads 2] [--repeats 3]
 """
@@ -19,7 +20,7 @@ from pathlib import Path
 
 import torch
 from omegaconf import OmegaConf
-from torch.utils.flop_counter import FlopCounterMode
+from torch.utils.flop_counter import FlopCounterMode, register_flop_formula, sdpa_flop_count
 
 from holo.geometry import SE2, relative_pose_to_homography
 from holo.models import build_model
@@ -28,6 +29,12 @@ from holo.models.config import grids_from_config
 ROOT = Path(__file__).resolve().parents[1]
 #: The paper's marginal cost of one more HOLO iteration (Table "performance comparison").
 PAPER_GFLOPS_PER_ITERATION = 0.98
+
+
+@register_flop_formula(torch.ops.aten._scaled_dot_product_flash_attention_for_cpu)
+def _cpu_sdpa_flops(query_shape, key_shape, value_shape, *args, out_shape=None, **kwargs) -> int:
+    """torch counts the CUDA attention kernels only; the CPU one does the same two matrix products."""
+    return sdpa_flop_count(query_shape, key_shape, value_shape)
 
 
 def dummy_batch(cfg) -> dict[str, torch.Tensor]:
@@ -60,11 +67,14 @@ def dummy_batch(cfg) -> dict[str, torch.Tensor]:
     }
 
 
-def count_flops(model: torch.nn.Module, batch: dict[str, torch.Tensor]) -> int:
+def count_flops(model: torch.nn.Module, batch: dict[str, torch.Tensor]) -> tuple[int, int]:
+    """(total forward FLOPs, of which attention products)."""
     counter = FlopCounterMode(display=False)
     with torch.no_grad(), counter:
         model(batch)
-    return counter.get_total_flops()
+    per_op = counter.get_flop_counts()["Global"]
+    attention = sum(v for op, v in per_op.items() if "scaled_dot_product" in str(op))
+    return counter.get_total_flops(), attention
 
 
 def median_time(fn, repeats: int) -> float:
@@ -121,7 +131,7 @@ def main() -> None:
         OmegaConf.update(cfg, "model.estimator.iterations", n)
         torch.manual_seed(0)
         model = build_model(cfg).eval()
-        gflops[n] = count_flops(model, batch) / 1e9
+        gflops[n] = count_flops(model, batch)[0] / 1e9
         print(f"  {n} iteration(s): {gflops[n]:8.2f} GFLOPs = {gflops[n] / 2:8.2f} GMACs")
     per_iter = (gflops[6] - gflops[1]) / 5
     verdict = "under" if per_iter / 2 < PAPER_GFLOPS_PER_ITERATION else "OVER"
@@ -136,11 +146,20 @@ def main() -> None:
 
     ca = OmegaConf.load(args.ca_config)
     print(f"\n{Path(args.ca_config).name}: forward cost at batch 1 (paper: 109.10 / 118.93 GFLOPs)")
+    previous = None
     for n in (1, 2):
         OmegaConf.update(ca, "model.estimator.iterations", n)
         model = build_model(ca).eval()
-        g = count_flops(model, dummy_batch(ca)) / 1e9
-        print(f"  {n} iteration(s): {g:8.2f} GFLOPs = {g / 2:8.2f} GMACs")
+        total, attn = (f / 1e9 for f in count_flops(model, dummy_batch(ca)))
+        print(
+            f"  {n} iteration(s): {total:8.2f} GFLOPs = {total / 2:8.2f} GMACs "
+            f"(attention products {attn:.2f} GFLOPs; without them {total - attn:.2f} GFLOPs)"
+        )
+        if previous is not None:
+            print(
+                f"  marginal cost per iteration: {total - previous[0]:.2f} GFLOPs, {total - attn - previous[1]:.2f} without attention"
+            )
+        previous = (total, total - attn)
 
 
 if __name__ == "__main__":

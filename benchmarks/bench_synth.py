@@ -39,8 +39,10 @@ def bench_world(name: str, make) -> object:
     t = time.perf_counter()
     src = make()
     w = src.world
-    print(f"[{name}] world: {time.perf_counter() - t:.2f} s  ({len(w.roads)} roads, {len(w.buildings)} buildings, "
-          f"{len(w.walls.faces)} wall triangles, {len(w.parked_cars)} parked cars)")
+    print(
+        f"[{name}] world: {time.perf_counter() - t:.2f} s  ({len(w.roads)} roads, {len(w.buildings)} buildings, "
+        f"{len(w.walls.faces)} wall triangles, {len(w.parked_cars)} parked cars)"
+    )
     return src
 
 
@@ -48,7 +50,9 @@ def bench_render(name: str, src, size: tuple[int, int], samples: int) -> None:
     cams = nuscenes_rig(*size)
     rng = np.random.default_rng(0)
     tr = drive(src.world, rng, DriveConfig(duration_s=20.0))
-    others = np.array([drive(src.world, rng, DriveConfig(duration_s=20.0), near=tr.xy[0]).poses for _ in range(6)])
+    others = np.array(
+        [drive(src.world, rng, DriveConfig(duration_s=20.0), near=tr.xy[0]).poses for _ in range(6)]
+    )
     t = time.perf_counter()
     r = Renderer(src.world, cams, src.world.parked_cars, 0)
     x0, y0 = tr.xy.min(0) - 150
@@ -64,8 +68,10 @@ def bench_render(name: str, src, size: tuple[int, int], samples: int) -> None:
             t = time.perf_counter()
             r.render(tr.poses[i], others[:, i], np.arange(6), light, g, rng)
             times.append(time.perf_counter() - t)
-        print(f"[{name}] render 6 x {size[0]}x{size[1]} ({cond:5s}, 6 moving cars): median {np.median(times):.3f} s, "
-              f"min {np.min(times):.3f} s per sample ({6 * size[0] * size[1] / np.median(times) / 1e6:.2f} M px/s)")
+        print(
+            f"[{name}] render 6 x {size[0]}x{size[1]} ({cond:5s}, 6 moving cars): median {np.median(times):.3f} s, "
+            f"min {np.min(times):.3f} s per sample ({6 * size[0] * size[1] / np.median(times) / 1e6:.2f} M px/s)"
+        )
 
 
 def bench_generate(name: str, src, size: tuple[int, int]) -> None:
@@ -74,8 +80,10 @@ def bench_generate(name: str, src, size: tuple[int, int]) -> None:
         t = time.perf_counter()
         generate(Path(d) / "ds", src.world, src.origin, src.location, cfg, progress=False)
         dt = time.perf_counter() - t
-    print(f"[{name}] generate 1 scene x 11 samples incl. JPEG/PNG, tables, maps, SD map: {dt:.2f} s "
-          f"({dt / 11:.3f} s per sample)")
+    print(
+        f"[{name}] generate 1 scene x 11 samples incl. JPEG/PNG, tables, maps, SD map: {dt:.2f} s "
+        f"({dt / 11:.3f} s per sample)"
+    )
 
 
 def main() -> None:

@@ -43,7 +43,9 @@ def test_devkit_loads_every_table_and_file(busy_dataset):
     for sd in nusc.sample_data:
         img = cv2.imread(str(root / sd["filename"]))
         assert img.shape == (cfg.image_size[1], cfg.image_size[0], 3)
-        sem = cv2.imread(str(root / "holo" / "semantic" / sd["channel"] / f"{sd['token']}.png"), cv2.IMREAD_UNCHANGED)
+        sem = cv2.imread(
+            str(root / "holo" / "semantic" / sd["channel"] / f"{sd['token']}.png"), cv2.IMREAD_UNCHANGED
+        )
         assert sem.shape == img.shape[:2] and sem.max() <= max(CLASSES.values())
     meta = json.loads((root / "holo" / "meta.json").read_text())
     splits = json.loads((root / "holo" / "splits.json").read_text())
@@ -57,9 +59,17 @@ def test_cars_are_rendered(busy_dataset):
     nusc = _load(root, cfg)
     classes = set()
     for sd in nusc.sample_data:
-        sem = cv2.imread(str(root / "holo" / "semantic" / sd["channel"] / f"{sd['token']}.png"), cv2.IMREAD_UNCHANGED)
+        sem = cv2.imread(
+            str(root / "holo" / "semantic" / sd["channel"] / f"{sd['token']}.png"), cv2.IMREAD_UNCHANGED
+        )
         classes |= set(np.unique(sem).tolist())
-    assert {CLASSES["sky"], CLASSES["road"], CLASSES["building"], CLASSES["car"], CLASSES["sidewalk"]} <= classes
+    assert {
+        CLASSES["sky"],
+        CLASSES["road"],
+        CLASSES["building"],
+        CLASSES["car"],
+        CLASSES["sidewalk"],
+    } <= classes
 
 
 def test_drivable_area_under_every_ego_pose(busy_dataset):
@@ -88,18 +98,27 @@ def _project(nusc, sd, pts_world):
 
 
 def _camera_centre(ep, cs):
-    return np.array(ep["translation"]) + Quaternion(ep["rotation"]).rotation_matrix @ np.array(cs["translation"])
+    return np.array(ep["translation"]) + Quaternion(ep["rotation"]).rotation_matrix @ np.array(
+        cs["translation"]
+    )
 
 
 def _check_points(nusc, root, cfg, pts, wanted, walls, rng, tol=0.05):
     hits = total = 0
     w, h = cfg.image_size
-    for sample in nusc.sample[:: 3]:
+    for sample in nusc.sample[::3]:
         for ch in CAMERA_CHANNELS:
             sd = nusc.get("sample_data", sample["data"][ch])
             uv, depth, ep, cs = _project(nusc, sd, pts)
             c = np.rint(uv).astype(int)
-            ok = (depth > 2.0) & (depth < 40.0) & (c[:, 0] >= 0) & (c[:, 0] < w) & (c[:, 1] >= 0) & (c[:, 1] < h)
+            ok = (
+                (depth > 2.0)
+                & (depth < 40.0)
+                & (c[:, 0] >= 0)
+                & (c[:, 0] < w)
+                & (c[:, 1] >= 0)
+                & (c[:, 1] < h)
+            )
             if not ok.any():
                 continue
             centre = _camera_centre(ep, cs)
@@ -116,7 +135,9 @@ def _check_points(nusc, root, cfg, pts, wanted, walls, rng, tol=0.05):
             visible = locs >= dist - tol
             if not visible.any():
                 continue
-            sem = cv2.imread(str(root / "holo" / "semantic" / ch / f"{sd['token']}.png"), cv2.IMREAD_UNCHANGED)
+            sem = cv2.imread(
+                str(root / "holo" / "semantic" / ch / f"{sd['token']}.png"), cv2.IMREAD_UNCHANGED
+            )
             cc = c[ok][visible]
             hits += int(np.isin(sem[cc[:, 1], cc[:, 0]], wanted).sum())
             total += int(visible.sum())
@@ -127,7 +148,9 @@ def _check_points(nusc, root, cfg, pts, wanted, walls, rng, tol=0.05):
 def wall_mesh(clear_dataset):
     _, src, _ = clear_dataset
     walls = src.world.walls
-    return trimesh.ray.ray_pyembree.RayMeshIntersector(trimesh.Trimesh(walls.vertices, walls.faces, process=False))
+    return trimesh.ray.ray_pyembree.RayMeshIntersector(
+        trimesh.Trimesh(walls.vertices, walls.faces, process=False)
+    )
 
 
 def test_drivable_points_project_onto_road_pixels(clear_dataset, wall_mesh):
@@ -140,7 +163,9 @@ def test_drivable_points_project_onto_road_pixels(clear_dataset, wall_mesh):
     xy = rng.uniform(*np.reshape(inner.bounds, (2, 2)), size=(40000, 2))
     xy = xy[shapely.contains_xy(inner, xy[:, 0], xy[:, 1])]
     pts = np.c_[xy, np.zeros(len(xy))]
-    hits, total = _check_points(nusc, root, cfg, pts, [CLASSES["road"], CLASSES["lane_marking"]], wall_mesh, rng)
+    hits, total = _check_points(
+        nusc, root, cfg, pts, [CLASSES["road"], CLASSES["lane_marking"]], wall_mesh, rng
+    )
     assert total > 500
     assert hits / total >= 0.95, (hits, total)
 
@@ -156,8 +181,14 @@ def test_wall_points_project_onto_building_pixels(clear_dataset, wall_mesh):
     # Keep points away from the wall's edges, where one pixel straddles a building and the sky or ground.
     h = np.array([src.world.buildings[b].height for b in walls.face_building[f]])
     u = np.einsum("ij,ij->i", pts[:, :2] - walls.face_p0[f], walls.face_dir[f])
-    ln = np.array([np.linalg.norm(walls.vertices[walls.faces[k]][:, :2].max(0) - walls.vertices[walls.faces[k]][:, :2]
-                                  .min(0)) for k in f])
+    ln = np.array(
+        [
+            np.linalg.norm(
+                walls.vertices[walls.faces[k]][:, :2].max(0) - walls.vertices[walls.faces[k]][:, :2].min(0)
+            )
+            for k in f
+        ]
+    )
     keep = (pts[:, 2] > 0.5) & (pts[:, 2] < h - 0.5) & (u > 0.5) & (u < ln - 0.5)
     hits, total = _check_points(nusc, root, cfg, pts[keep], [CLASSES["building"]], wall_mesh, rng)
     assert total > 500
@@ -202,14 +233,17 @@ def test_helsinki_dataset_geometry(tmp_path):
         x, y, _ = ep["translation"]
         assert nmap.get_map_mask((x, y, 1.0, 1.0), 0.0, ["drivable_area"], (10, 10)).all()
     walls = src.world.walls
-    mesh = trimesh.ray.ray_pyembree.RayMeshIntersector(trimesh.Trimesh(walls.vertices, walls.faces, process=False))
+    mesh = trimesh.ray.ray_pyembree.RayMeshIntersector(
+        trimesh.Trimesh(walls.vertices, walls.faces, process=False)
+    )
     ego = np.array([ep["translation"][:2] for ep in nusc.ego_pose])
     inner = shapely.intersection(src.world.drivable.buffer(-0.3), shapely.MultiPoint(ego).buffer(45.0))
     rng = np.random.default_rng(0)
     xy = rng.uniform(*np.reshape(inner.bounds, (2, 2)), size=(40000, 2))
     xy = xy[shapely.contains_xy(inner, xy[:, 0], xy[:, 1])]
-    hits, total = _check_points(nusc, root, cfg, np.c_[xy, np.zeros(len(xy))],
-                                [CLASSES["road"], CLASSES["lane_marking"]], mesh, rng)
+    hits, total = _check_points(
+        nusc, root, cfg, np.c_[xy, np.zeros(len(xy))], [CLASSES["road"], CLASSES["lane_marking"]], mesh, rng
+    )
     assert total > 500 and hits / total >= 0.95, (hits, total)
 
 
@@ -226,7 +260,10 @@ def test_car_annotations_match_the_renders(busy_dataset):
     w, h = cfg.image_size
     checked = on_car = 0
     for ann in nusc.sample_annotation:
-        assert nusc.get("attribute", ann["attribute_tokens"][0])["name"] in ("vehicle.moving", "vehicle.parked")
+        assert nusc.get("attribute", ann["attribute_tokens"][0])["name"] in (
+            "vehicle.moving",
+            "vehicle.parked",
+        )
         if ann["visibility_token"] != "4":
             continue
         sample = nusc.get("sample", ann["sample_token"])
@@ -237,7 +274,9 @@ def test_car_annotations_match_the_renders(busy_dataset):
             uv, depth, _, _ = _project(nusc, sd, box.center[None])
             u, v = np.rint(uv[0]).astype(int)
             if depth[0] > 1.0 and 0 <= u < w and 0 <= v < h:
-                sem = cv2.imread(str(root / "holo" / "semantic" / ch / f"{sd['token']}.png"), cv2.IMREAD_UNCHANGED)
+                sem = cv2.imread(
+                    str(root / "holo" / "semantic" / ch / f"{sd['token']}.png"), cv2.IMREAD_UNCHANGED
+                )
                 seen |= bool(sem[v, u] == CLASSES["car"])
         checked += 1
         on_car += seen

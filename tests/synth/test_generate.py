@@ -19,8 +19,11 @@ from holo.synth.trajectory import DriveConfig
 
 
 def _tree(root) -> dict[str, str]:
-    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(root.rglob("*"))
-            if p.is_file()}
+    return {
+        str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(root.rglob("*"))
+        if p.is_file()
+    }
 
 
 def _tiny(seed: int) -> SynthConfig:
@@ -125,8 +128,25 @@ def test_cli_osm_without_drivable_roads(tmp_path, capsys):
 
 def test_cli_procedural_end_to_end(tmp_path, capsys):
     out = tmp_path / "ds"
-    code = main(["synth", "--procedural", "--out", str(out), "--scenes", "1", "--seed", "4", "--image-size",
-                 "64x36", "--duration", "1", "--traffic", "1", "--no-progress"])
+    code = main(
+        [
+            "synth",
+            "--procedural",
+            "--out",
+            str(out),
+            "--scenes",
+            "1",
+            "--seed",
+            "4",
+            "--image-size",
+            "64x36",
+            "--duration",
+            "1",
+            "--traffic",
+            "1",
+            "--no-progress",
+        ]
+    )
     assert code == 0
     meta = json.loads((out / "holo" / "meta.json").read_text())
     assert meta["seed"] == 4 and meta["settings"]["image_size"] == [64, 36]

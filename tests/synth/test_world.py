@@ -18,7 +18,12 @@ from holo.synth.world import SPEED_LIMIT, WorldConfig, build_world, road_width
 
 
 def _road(coords, **kw):
-    return Road(osm_id=kw.pop("osm_id", 1), highway=kw.pop("highway", "residential"), coords=np.array(coords, float), **kw)
+    return Road(
+        osm_id=kw.pop("osm_id", 1),
+        highway=kw.pop("highway", "residential"),
+        coords=np.array(coords, float),
+        **kw,
+    )
 
 
 def test_road_width_from_tags_then_lanes_then_class():
@@ -30,7 +35,10 @@ def test_road_width_from_tags_then_lanes_then_class():
 
 def test_world_surfaces_and_buildings():
     # Crossing roads share the junction vertex, as OSM ways do.
-    roads = [_road([[0, 0], [50, 0], [100, 0]], osm_id=1, width=8.0), _road([[50, -50], [50, 0], [50, 50]], osm_id=2)]
+    roads = [
+        _road([[0, 0], [50, 0], [100, 0]], osm_id=1, width=8.0),
+        _road([[50, -50], [50, 0], [50, 50]], osm_id=2),
+    ]
     overlapping = Building(10, shapely.box(40, -2, 60, 20), None)  # crosses the road: clipped off it
     tall = Building(11, shapely.box(70, 10, 90, 30), 25.0)
     w = build_world(roads, [overlapping, tall], seed=0)
@@ -90,7 +98,10 @@ def test_sdmap_drops_and_records(tmp_path):
     rec = write_sdmap(src.world, src.origin, tmp_path / "m.osm", model, np.random.default_rng(0))
     sd = read_osm(tmp_path / "m.osm", resolve_origin(f"{src.origin[0]!r},{src.origin[1]!r}"), progress=False)
     assert len(sd.roads) == rec["roads_total"] - rec["roads_dropped"] and rec["roads_dropped"] > 0
-    assert len(sd.buildings) == rec["buildings_total"] - rec["buildings_dropped"] and rec["buildings_dropped"] > 0
+    assert (
+        len(sd.buildings) == rec["buildings_total"] - rec["buildings_dropped"]
+        and rec["buildings_dropped"] > 0
+    )
     # No drift and no jitter: every SD-map road starts on a true road start, to OSM's 1e-7 deg precision.
     true = np.array([r.coords[0] for r in src.world.roads])
     got = np.array([r.coords[0] for r in sd.roads])

@@ -67,13 +67,25 @@ def run(args: argparse.Namespace) -> int:
         image_size=args.image_size,
         version=args.version,
         drive=replace(DriveConfig(), duration_s=args.duration),
-        error_model=ErrorModel(drift_sigma_m=args.drift_sigma, jitter_m=args.jitter, drop_roads=args.drop_roads,
-                               drop_buildings=args.drop_buildings),
+        error_model=ErrorModel(
+            drift_sigma_m=args.drift_sigma,
+            jitter_m=args.jitter,
+            drop_roads=args.drop_roads,
+            drop_buildings=args.drop_buildings,
+        ),
         traffic_per_scene=args.traffic,
         conditions=tuple(c.strip() for c in args.conditions.split(",") if c.strip()),
     )
     source = procedural(args.seed) if args.procedural else from_osm(args.osm, args.seed)
-    generate(out, source.world, source.origin, source.location, cfg, overwrite=args.overwrite,
-             world_info=source.info, progress=not args.no_progress)
+    generate(
+        out,
+        source.world,
+        source.origin,
+        source.location,
+        cfg,
+        overwrite=args.overwrite,
+        world_info=source.info,
+        progress=not args.no_progress,
+    )
     print(f"wrote {cfg.scenes} scenes of {source.location} to {out}")
     return 0

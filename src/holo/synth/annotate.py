@@ -25,8 +25,16 @@ def _box_corners(cars: np.ndarray) -> np.ndarray:
         out.append(np.stack([sx.ravel(), sy.ravel(), sz.ravel()], -1))
     local = np.stack(out)  # [2, 8, 3]
     c, s = np.cos(cars[:, 2]), np.sin(cars[:, 2])
-    x = local[None, ..., 0] * c[:, None, None] - local[None, ..., 1] * s[:, None, None] + cars[:, 0, None, None]
-    y = local[None, ..., 0] * s[:, None, None] + local[None, ..., 1] * c[:, None, None] + cars[:, 1, None, None]
+    x = (
+        local[None, ..., 0] * c[:, None, None]
+        - local[None, ..., 1] * s[:, None, None]
+        + cars[:, 0, None, None]
+    )
+    y = (
+        local[None, ..., 0] * s[:, None, None]
+        + local[None, ..., 1] * c[:, None, None]
+        + cars[:, 1, None, None]
+    )
     return np.stack([x, y, np.broadcast_to(local[None, ..., 2], x.shape)], -1)
 
 

@@ -35,6 +35,11 @@ def open_map(dataroot: str | Path, location: str) -> map_api.NuScenesMap:
     if location not in map_api.locations:
         map_api.locations.append(location)
     nmap = map_api.NuScenesMap(dataroot=str(dataroot), map_name=location)
-    if location not in ("singapore-onenorth", "singapore-hollandvillage", "singapore-queenstown", "boston-seaport"):
+    if location not in (
+        "singapore-onenorth",
+        "singapore-hollandvillage",
+        "singapore-queenstown",
+        "boston-seaport",
+    ):
         nmap.explorer = _Explorer(nmap)
     return nmap

@@ -62,7 +62,9 @@ class SynthConfig:
             raise InputError(f"version '{self.version}' must be a plain folder name")
         unknown = set(self.conditions) - set(CONDITIONS)
         if unknown or not self.conditions:
-            raise InputError(f"unknown lighting conditions {sorted(unknown)}; expected some of {list(CONDITIONS)}")
+            raise InputError(
+                f"unknown lighting conditions {sorted(unknown)}; expected some of {list(CONDITIONS)}"
+            )
 
 
 def _location_name(name: str) -> str:
@@ -81,8 +83,18 @@ def _encode(ext: str, img: np.ndarray, params: list[int]) -> bytes:
     return buf.tobytes()
 
 
-def _annotate(tables: NuScenesTables, sample: dict, frame, cams, pose: np.ndarray, parked: np.ndarray,
-              others: np.ndarray, keep: np.ndarray, scene: int, radius: float) -> None:
+def _annotate(
+    tables: NuScenesTables,
+    sample: dict,
+    frame,
+    cams,
+    pose: np.ndarray,
+    parked: np.ndarray,
+    others: np.ndarray,
+    keep: np.ndarray,
+    scene: int,
+    radius: float,
+) -> None:
     """Boxes of the parked and (shown) moving cars within ``radius`` whose silhouette reaches a camera."""
     moving = np.flatnonzero(keep)
     cars = np.concatenate([parked, others[moving]]).reshape(-1, 3)
@@ -94,11 +106,19 @@ def _annotate(tables: NuScenesTables, sample: dict, frame, cams, pose: np.ndarra
             continue
         parked_car = j < len(parked)
         key = (scene, "parked", int(j)) if parked_car else (scene, "moving", int(moving[j - len(parked)]))
-        tables.add_car(sample, key, cars[j], CAR_SIZE, visibility_level(v / si),
-                       "vehicle.parked" if parked_car else "vehicle.moving")
+        tables.add_car(
+            sample,
+            key,
+            cars[j],
+            CAR_SIZE,
+            visibility_level(v / si),
+            "vehicle.parked" if parked_car else "vehicle.moving",
+        )
 
 
-def _traffic(world: World, ego: Trajectory, n: int, cfg: DriveConfig, rng: np.random.Generator) -> list[Trajectory]:
+def _traffic(
+    world: World, ego: Trajectory, n: int, cfg: DriveConfig, rng: np.random.Generator
+) -> list[Trajectory]:
     cars = []
     for _ in range(n):
         try:
@@ -137,7 +157,11 @@ def generate(
         ego = drive(world, rng, cfg.drive)
         drives.append(ego)
         traffic.append(_traffic(world, ego, cfg.traffic_per_scene, cfg.drive, rng))
-        cond = cfg.conditions[int(rng.integers(len(cfg.conditions)))] if len(cfg.conditions) > 1 else cfg.conditions[0]
+        cond = (
+            cfg.conditions[int(rng.integers(len(cfg.conditions)))]
+            if len(cfg.conditions) > 1
+            else cfg.conditions[0]
+        )
         lights.append(sample_lighting(rng, cond))
     # Parked cars must leave every ego drive free (the cameras sit inside the ego's own footprint).
     parked = world.parked_cars
@@ -151,7 +175,9 @@ def generate(
     with staged_directory(out, overwrite) as stage:
         tables = NuScenesTables(tokens, cams)
         names = []
-        bar = tqdm(total=sum(len(d.t) for d in drives), desc="holo synth", unit="sample", disable=not progress)
+        bar = tqdm(
+            total=sum(len(d.t) for d in drives), desc="holo synth", unit="sample", disable=not progress
+        )
         for i, (ego, cars, light) in enumerate(zip(drives, traffic, lights, strict=True)):
             name = f"scene-{i + 1:04d}"
             names.append(name)
@@ -168,36 +194,62 @@ def generate(
                 others = np.array([c.poses[k] for c in cars]).reshape(-1, 3)
                 # Traffic that would overlap the ego is hidden for that frame.
                 ego_box = car_footprints(pose[None])[0].buffer(1.0)
-                keep = ~shapely.intersects(car_footprints(others), ego_box) if len(others) else np.zeros(0, bool)
-                frame = renderer.render(pose, others[keep], paint[keep], light, ground, _scene_rng(cfg.seed, 2, i, k))
+                keep = (
+                    ~shapely.intersects(car_footprints(others), ego_box) if len(others) else np.zeros(0, bool)
+                )
+                frame = renderer.render(
+                    pose, others[keep], paint[keep], light, ground, _scene_rng(cfg.seed, 2, i, k)
+                )
                 _annotate(tables, sample, frame, cams, pose, parked, others, keep, i, cfg.annotate_radius_m)
                 for c, cam in enumerate(cams):
                     fname = f"samples/{cam.channel}/{name}__{cam.channel}__{sample['timestamp']}.jpg"
-                    jpg = _encode(".jpg", frame.rgb[c][..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, cfg.jpeg_quality])
+                    jpg = _encode(
+                        ".jpg", frame.rgb[c][..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, cfg.jpeg_quality]
+                    )
                     write_bytes(stage / fname, jpg)
-                    sd = tables.add_sample_data(sample, cam.channel, pose, fname, (width, height), prev[cam.channel])
+                    sd = tables.add_sample_data(
+                        sample, cam.channel, pose, fname, (width, height), prev[cam.channel]
+                    )
                     prev[cam.channel] = sd
                     png = _encode(".png", frame.semantic[c], [])
                     write_bytes(stage / "holo" / "semantic" / cam.channel / f"{sd['token']}.png", png)
                 bar.update()
         bar.close()
         tables.write(stage / cfg.version)
-        write_json(stage / "maps" / "expansion" / f"{location}.json", MapExpansion(tokens).build(world, canvas))
-        write_bytes(stage / "maps" / "basemap" / f"{location}.png", _encode(".png", basemap(world, canvas), []))
+        write_json(
+            stage / "maps" / "expansion" / f"{location}.json", MapExpansion(tokens).build(world, canvas)
+        )
+        write_bytes(
+            stage / "maps" / "basemap" / f"{location}.png", _encode(".png", basemap(world, canvas), [])
+        )
         sd_rel = f"holo/sdmap/{location}.osm"
         errors = write_sdmap(world, origin, stage / sd_rel, cfg.error_model, _scene_rng(cfg.seed, 3))
-        write_json(stage / "holo" / "splits.json", {"train": names[: len(names) - n_val], "val": names[len(names) - n_val:]})
+        write_json(
+            stage / "holo" / "splits.json",
+            {"train": names[: len(names) - n_val], "val": names[len(names) - n_val :]},
+        )
         cfg_json = asdict(cfg)
-        write_json(stage / "holo" / "meta.json", {
-            "generator": GENERATOR,
-            "layout_version": LAYOUT_VERSION,
-            "version": cfg.version,
-            "seed": cfg.seed,
-            "settings": cfg_json,
-            "classes": CLASSES,
-            "locations": {location: {"origin": [origin[0], origin[1]], "sdmap": sd_rel, "error_model": errors,
-                                     "world": world_info or {}}},
-            "scenes": {n: {"lighting": lt.to_json(), "moving_cars": len(c)}
-                       for n, lt, c in zip(names, lights, traffic, strict=True)},
-        })
+        write_json(
+            stage / "holo" / "meta.json",
+            {
+                "generator": GENERATOR,
+                "layout_version": LAYOUT_VERSION,
+                "version": cfg.version,
+                "seed": cfg.seed,
+                "settings": cfg_json,
+                "classes": CLASSES,
+                "locations": {
+                    location: {
+                        "origin": [origin[0], origin[1]],
+                        "sdmap": sd_rel,
+                        "error_model": errors,
+                        "world": world_info or {},
+                    }
+                },
+                "scenes": {
+                    n: {"lighting": lt.to_json(), "moving_cars": len(c)}
+                    for n, lt, c in zip(names, lights, traffic, strict=True)
+                },
+            },
+        )
     return out

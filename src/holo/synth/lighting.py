@@ -30,7 +30,9 @@ class Lighting:
     shadows: bool = True  # hard sun shadows (not under an overcast sky or moonlight)
 
     def to_json(self) -> dict:
-        return {k: (v.round(6).tolist() if isinstance(v, np.ndarray) else v) for k, v in self.__dict__.items()}
+        return {
+            k: (v.round(6).tolist() if isinstance(v, np.ndarray) else v) for k, v in self.__dict__.items()
+        }
 
 
 def _sun(elev_deg: float, azim: float) -> np.ndarray:
@@ -49,18 +51,67 @@ def sample_lighting(rng: np.random.Generator, condition: str | None = None) -> L
     azim = rng.uniform(-np.pi, np.pi)
     j = rng.uniform(0.9, 1.1, 3)
     if condition == "day":
-        return Lighting(condition, _sun(rng.uniform(25, 65), azim), np.array([1.0, 0.97, 0.9]) * 2.6 * j,
-                        np.array([0.45, 0.5, 0.6]), np.array([0.25, 0.45, 0.9]), np.array([0.7, 0.8, 0.95]),
-                        rng.uniform(0.0005, 0.002), 1.0, 2.0, 0.0, False, 0.0, 0.0)
+        return Lighting(
+            condition,
+            _sun(rng.uniform(25, 65), azim),
+            np.array([1.0, 0.97, 0.9]) * 2.6 * j,
+            np.array([0.45, 0.5, 0.6]),
+            np.array([0.25, 0.45, 0.9]),
+            np.array([0.7, 0.8, 0.95]),
+            rng.uniform(0.0005, 0.002),
+            1.0,
+            2.0,
+            0.0,
+            False,
+            0.0,
+            0.0,
+        )
     if condition == "dusk":
-        return Lighting(condition, _sun(rng.uniform(3, 12), azim), np.array([1.0, 0.55, 0.25]) * 2.0 * j,
-                        np.array([0.3, 0.25, 0.35]), np.array([0.2, 0.25, 0.5]), np.array([1.0, 0.6, 0.35]),
-                        rng.uniform(0.002, 0.004), 1.3, 3.0, 0.0, rng.random() < 0.5, 0.3, 0.0)
+        return Lighting(
+            condition,
+            _sun(rng.uniform(3, 12), azim),
+            np.array([1.0, 0.55, 0.25]) * 2.0 * j,
+            np.array([0.3, 0.25, 0.35]),
+            np.array([0.2, 0.25, 0.5]),
+            np.array([1.0, 0.6, 0.35]),
+            rng.uniform(0.002, 0.004),
+            1.3,
+            3.0,
+            0.0,
+            rng.random() < 0.5,
+            0.3,
+            0.0,
+        )
     if condition == "night":
-        return Lighting(condition, _sun(rng.uniform(20, 50), azim), np.array([0.03, 0.035, 0.05]) * j,
-                        np.array([0.015, 0.015, 0.025]), np.array([0.005, 0.007, 0.02]), np.array([0.03, 0.028, 0.04]),
-                        rng.uniform(0.003, 0.006), 2.0, 5.0, 0.0, True, 0.5, 0.0, False)
-    return Lighting(condition, _sun(rng.uniform(30, 60), azim), np.array([0.35, 0.36, 0.38]) * j,
-                    np.array([0.5, 0.52, 0.55]), np.array([0.45, 0.47, 0.5]), np.array([0.6, 0.62, 0.64]),
-                    rng.uniform(0.006, 0.012), 1.0, 3.0, rng.uniform(0.5, 1.0), rng.random() < 0.3, 0.1,
-                    rng.uniform(0.3, 1.0), False)
+        return Lighting(
+            condition,
+            _sun(rng.uniform(20, 50), azim),
+            np.array([0.03, 0.035, 0.05]) * j,
+            np.array([0.015, 0.015, 0.025]),
+            np.array([0.005, 0.007, 0.02]),
+            np.array([0.03, 0.028, 0.04]),
+            rng.uniform(0.003, 0.006),
+            2.0,
+            5.0,
+            0.0,
+            True,
+            0.5,
+            0.0,
+            False,
+        )
+    return Lighting(
+        condition,
+        _sun(rng.uniform(30, 60), azim),
+        np.array([0.35, 0.36, 0.38]) * j,
+        np.array([0.5, 0.52, 0.55]),
+        np.array([0.45, 0.47, 0.5]),
+        np.array([0.6, 0.62, 0.64]),
+        rng.uniform(0.006, 0.012),
+        1.0,
+        3.0,
+        rng.uniform(0.5, 1.0),
+        rng.random() < 0.3,
+        0.1,
+        rng.uniform(0.3, 1.0),
+        False,
+    )

@@ -25,8 +25,16 @@ from holo.synth.world import World, lane_count
 #: Sample-annotation visibility levels of nuScenes.
 _VISIBILITY = [("1", "v0-40"), ("2", "v40-60"), ("3", "v60-80"), ("4", "v80-100")]
 
-MAP_POLYGON_LAYERS = ("drivable_area", "road_segment", "road_block", "lane", "ped_crossing", "walkway",
-                      "stop_line", "carpark_area")
+MAP_POLYGON_LAYERS = (
+    "drivable_area",
+    "road_segment",
+    "road_block",
+    "lane",
+    "ped_crossing",
+    "walkway",
+    "stop_line",
+    "carpark_area",
+)
 MAP_LINE_LAYERS = ("road_divider", "lane_divider", "traffic_light")
 
 
@@ -95,8 +103,10 @@ class MapExpansion:
 
     def __init__(self, tokens: Tokens) -> None:
         self.tok = tokens
-        self.layers: dict[str, list] = {k: [] for k in ("polygon", "line", "node", *MAP_POLYGON_LAYERS,
-                                                         *MAP_LINE_LAYERS, "lane_connector")}
+        self.layers: dict[str, list] = {
+            k: []
+            for k in ("polygon", "line", "node", *MAP_POLYGON_LAYERS, *MAP_LINE_LAYERS, "lane_connector")
+        }
 
     def _nodes(self, coords: np.ndarray) -> list[str]:
         out = []
@@ -109,15 +119,19 @@ class MapExpansion:
     def polygon(self, poly: shapely.Polygon) -> str:
         poly = shapely.geometry.polygon.orient(poly)
         t = self.tok()
-        self.layers["polygon"].append({
-            "token": t,
-            "exterior_node_tokens": self._nodes(np.asarray(poly.exterior.coords)[:-1]),
-            "holes": [{"node_tokens": self._nodes(np.asarray(h.coords)[:-1])} for h in poly.interiors],
-        })
+        self.layers["polygon"].append(
+            {
+                "token": t,
+                "exterior_node_tokens": self._nodes(np.asarray(poly.exterior.coords)[:-1]),
+                "holes": [{"node_tokens": self._nodes(np.asarray(h.coords)[:-1])} for h in poly.interiors],
+            }
+        )
         return t
 
     def polygons(self, geom: shapely.Geometry) -> list[str]:
-        return [self.polygon(g) for g in getattr(geom, "geoms", [geom]) if g.geom_type == "Polygon" and g.area > 0]
+        return [
+            self.polygon(g) for g in getattr(geom, "geoms", [geom]) if g.geom_type == "Polygon" and g.area > 0
+        ]
 
     def build(self, world: World, canvas_edge: tuple[float, float]) -> dict:
         da = self.tok()
@@ -125,7 +139,12 @@ class MapExpansion:
         for poly in world.road_polygons:
             for pt in self.polygons(shapely.difference(poly, world.junctions)):
                 self.layers["road_segment"].append(
-                    {"token": self.tok(), "polygon_token": pt, "is_intersection": False, "drivable_area_token": da}
+                    {
+                        "token": self.tok(),
+                        "polygon_token": pt,
+                        "is_intersection": False,
+                        "drivable_area_token": da,
+                    }
                 )
         for pt in self.polygons(shapely.intersection(world.junctions, world.drivable)):
             self.layers["road_segment"].append(
@@ -141,11 +160,17 @@ class MapExpansion:
                 lane = shapely.intersection(shapely.buffer(centre, lw / 2, cap_style="flat"), poly)
                 lane = shapely.difference(lane, world.junctions)
                 for pt in self.polygons(lane):
-                    self.layers["lane"].append({
-                        "token": self.tok(), "polygon_token": pt, "lane_type": "CAR",
-                        "from_edge_line_token": None, "to_edge_line_token": None,
-                        "left_lane_divider_segments": [], "right_lane_divider_segments": [],
-                    })
+                    self.layers["lane"].append(
+                        {
+                            "token": self.tok(),
+                            "polygon_token": pt,
+                            "lane_type": "CAR",
+                            "from_edge_line_token": None,
+                            "to_edge_line_token": None,
+                            "left_lane_divider_segments": [],
+                            "right_lane_divider_segments": [],
+                        }
+                    )
         return {
             "version": "1.3",
             **self.layers,
@@ -168,49 +193,95 @@ class NuScenesTables:
 
     def __init__(self, tokens: Tokens, cameras: list[Camera]) -> None:
         self.tok = tokens
-        self.t: dict[str, list[dict]] = {k: [] for k in (
-            "attribute", "calibrated_sensor", "category", "ego_pose", "instance", "log", "map", "sample",
-            "sample_annotation", "sample_data", "scene", "sensor", "visibility")}
+        self.t: dict[str, list[dict]] = {
+            k: []
+            for k in (
+                "attribute",
+                "calibrated_sensor",
+                "category",
+                "ego_pose",
+                "instance",
+                "log",
+                "map",
+                "sample",
+                "sample_annotation",
+                "sample_data",
+                "scene",
+                "sensor",
+                "visibility",
+            )
+        }
         self.car_category = self.tok()
-        self.t["category"].append({"token": self.car_category, "name": "vehicle.car",
-                                   "description": "Vehicle designed primarily for personal use.", "index": 0})
+        self.t["category"].append(
+            {
+                "token": self.car_category,
+                "name": "vehicle.car",
+                "description": "Vehicle designed primarily for personal use.",
+                "index": 0,
+            }
+        )
         self.attributes = {name: self.tok() for name in ("vehicle.moving", "vehicle.parked")}
-        self.t["attribute"] = [{"token": t, "name": n, "description": n.split(".")[1]}
-                               for n, t in self.attributes.items()]
+        self.t["attribute"] = [
+            {"token": t, "name": n, "description": n.split(".")[1]} for n, t in self.attributes.items()
+        ]
         self.instances: dict[object, dict] = {}
         self._last_ann: dict[object, dict] = {}
-        self.t["visibility"] = [{"token": t, "level": lv, "description": f"visibility of whole object is {lv}"}
-                                for t, lv in _VISIBILITY]
+        self.t["visibility"] = [
+            {"token": t, "level": lv, "description": f"visibility of whole object is {lv}"}
+            for t, lv in _VISIBILITY
+        ]
         self.calib: dict[str, str] = {}
         for cam in cameras:
             st, ct = self.tok(), self.tok()
             self.t["sensor"].append({"token": st, "channel": cam.channel, "modality": "camera"})
-            self.t["calibrated_sensor"].append({
-                "token": ct,
-                "sensor_token": st,
-                "translation": [float(v) for v in cam.translation],
-                "rotation": [float(v) for v in cam.rotation_wxyz],
-                "camera_intrinsic": np.round(cam.intrinsic, 9).tolist(),
-            })
+            self.t["calibrated_sensor"].append(
+                {
+                    "token": ct,
+                    "sensor_token": st,
+                    "translation": [float(v) for v in cam.translation],
+                    "rotation": [float(v) for v in cam.rotation_wxyz],
+                    "camera_intrinsic": np.round(cam.intrinsic, 9).tolist(),
+                }
+            )
             self.calib[cam.channel] = ct
         self.map_logs: dict[str, list[str]] = {}
 
     def add_log(self, location: str, logfile: str, date: str) -> str:
         t = self.tok()
-        self.t["log"].append({"token": t, "logfile": logfile, "vehicle": "holo-synth", "date_captured": date,
-                              "location": location})
+        self.t["log"].append(
+            {
+                "token": t,
+                "logfile": logfile,
+                "vehicle": "holo-synth",
+                "date_captured": date,
+                "location": location,
+            }
+        )
         self.map_logs.setdefault(location, []).append(t)
         return t
 
     def add_scene(self, name: str, log_token: str, description: str) -> dict:
-        rec = {"token": self.tok(), "log_token": log_token, "nbr_samples": 0, "first_sample_token": "",
-               "last_sample_token": "", "name": name, "description": description}
+        rec = {
+            "token": self.tok(),
+            "log_token": log_token,
+            "nbr_samples": 0,
+            "first_sample_token": "",
+            "last_sample_token": "",
+            "name": name,
+            "description": description,
+        }
         self.t["scene"].append(rec)
         return rec
 
     def add_sample(self, scene: dict, timestamp: int) -> dict:
         prev = scene["last_sample_token"]
-        rec = {"token": self.tok(), "timestamp": timestamp, "prev": prev, "next": "", "scene_token": scene["token"]}
+        rec = {
+            "token": self.tok(),
+            "timestamp": timestamp,
+            "prev": prev,
+            "next": "",
+            "scene_token": scene["token"],
+        }
         if prev:
             self.t["sample"][-1]["next"] = rec["token"]
         else:
@@ -220,34 +291,76 @@ class NuScenesTables:
         self.t["sample"].append(rec)
         return rec
 
-    def add_sample_data(self, sample: dict, channel: str, pose: np.ndarray, filename: str, size: tuple[int, int],
-                        prev: dict | None) -> dict:
-        ep = {"token": self.tok(), "timestamp": sample["timestamp"], "rotation": yaw_quaternion(float(pose[2])),
-              "translation": [float(pose[0]), float(pose[1]), 0.0]}
+    def add_sample_data(
+        self,
+        sample: dict,
+        channel: str,
+        pose: np.ndarray,
+        filename: str,
+        size: tuple[int, int],
+        prev: dict | None,
+    ) -> dict:
+        ep = {
+            "token": self.tok(),
+            "timestamp": sample["timestamp"],
+            "rotation": yaw_quaternion(float(pose[2])),
+            "translation": [float(pose[0]), float(pose[1]), 0.0],
+        }
         self.t["ego_pose"].append(ep)
-        rec = {"token": self.tok(), "sample_token": sample["token"], "ego_pose_token": ep["token"],
-               "calibrated_sensor_token": self.calib[channel], "timestamp": sample["timestamp"],
-               "fileformat": "jpg", "is_key_frame": True, "height": size[1], "width": size[0],
-               "filename": filename, "prev": prev["token"] if prev else "", "next": ""}
+        rec = {
+            "token": self.tok(),
+            "sample_token": sample["token"],
+            "ego_pose_token": ep["token"],
+            "calibrated_sensor_token": self.calib[channel],
+            "timestamp": sample["timestamp"],
+            "fileformat": "jpg",
+            "is_key_frame": True,
+            "height": size[1],
+            "width": size[0],
+            "filename": filename,
+            "prev": prev["token"] if prev else "",
+            "next": "",
+        }
         if prev:
             prev["next"] = rec["token"]
         self.t["sample_data"].append(rec)
         return rec
 
-    def add_car(self, sample: dict, key: object, pose: np.ndarray, size: tuple[float, float, float],
-                visibility: str, attribute: str) -> dict:
+    def add_car(
+        self,
+        sample: dict,
+        key: object,
+        pose: np.ndarray,
+        size: tuple[float, float, float],
+        visibility: str,
+        attribute: str,
+    ) -> dict:
         """Annotate a car (instance ``key``, unique per scene) at world ``pose`` (x, y, yaw) in ``sample``."""
         inst = self.instances.get(key)
         if inst is None:
-            inst = {"token": self.tok(), "category_token": self.car_category, "nbr_annotations": 0,
-                    "first_annotation_token": "", "last_annotation_token": ""}
+            inst = {
+                "token": self.tok(),
+                "category_token": self.car_category,
+                "nbr_annotations": 0,
+                "first_annotation_token": "",
+                "last_annotation_token": "",
+            }
             self.instances[key] = inst
             self.t["instance"].append(inst)
-        rec = {"token": self.tok(), "sample_token": sample["token"], "instance_token": inst["token"],
-               "visibility_token": visibility, "attribute_tokens": [self.attributes[attribute]],
-               "translation": [float(pose[0]), float(pose[1]), size[2] / 2], "size": list(size),
-               "rotation": yaw_quaternion(float(pose[2])), "prev": inst["last_annotation_token"], "next": "",
-               "num_lidar_pts": 0, "num_radar_pts": 0}
+        rec = {
+            "token": self.tok(),
+            "sample_token": sample["token"],
+            "instance_token": inst["token"],
+            "visibility_token": visibility,
+            "attribute_tokens": [self.attributes[attribute]],
+            "translation": [float(pose[0]), float(pose[1]), size[2] / 2],
+            "size": list(size),
+            "rotation": yaw_quaternion(float(pose[2])),
+            "prev": inst["last_annotation_token"],
+            "next": "",
+            "num_lidar_pts": 0,
+            "num_radar_pts": 0,
+        }
         if inst["last_annotation_token"]:
             self._last_ann[key]["next"] = rec["token"]
         else:
@@ -259,7 +372,14 @@ class NuScenesTables:
         return rec
 
     def write(self, version_dir: Path) -> None:
-        self.t["map"] = [{"token": self.tok(), "log_tokens": logs, "category": "semantic_prior",
-                          "filename": f"maps/basemap/{loc}.png"} for loc, logs in self.map_logs.items()]
+        self.t["map"] = [
+            {
+                "token": self.tok(),
+                "log_tokens": logs,
+                "category": "semantic_prior",
+                "filename": f"maps/basemap/{loc}.png",
+            }
+            for loc, logs in self.map_logs.items()
+        ]
         for name, records in self.t.items():
             write_json(version_dir / f"{name}.json", records)

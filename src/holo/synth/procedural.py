@@ -95,6 +95,8 @@ def procedural_city(seed: int, cfg: ProceduralConfig | None = None) -> tuple[lis
                     if fp.geom_type != "Polygon" or fp.area < 30:
                         continue
                     levels = int(rng.integers(2, 9))
-                    buildings.append(Building(bid, fp, 3.0 * levels, {"building": "yes", "building:levels": str(levels)}))
+                    buildings.append(
+                        Building(bid, fp, 3.0 * levels, {"building": "yes", "building:levels": str(levels)})
+                    )
                     bid += 1
     return roads, buildings

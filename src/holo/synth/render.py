@@ -30,11 +30,25 @@ _GROUND_ALBEDO = {  # linear RGB per ground class
     CLASSES["terrain"]: (0.1, 0.16, 0.05),
 }
 _FACADES = np.array(
-    [[0.5, 0.45, 0.38], [0.6, 0.58, 0.52], [0.45, 0.22, 0.15], [0.35, 0.35, 0.37], [0.65, 0.55, 0.35],
-     [0.25, 0.27, 0.3], [0.55, 0.5, 0.45]]
+    [
+        [0.5, 0.45, 0.38],
+        [0.6, 0.58, 0.52],
+        [0.45, 0.22, 0.15],
+        [0.35, 0.35, 0.37],
+        [0.65, 0.55, 0.35],
+        [0.25, 0.27, 0.3],
+        [0.55, 0.5, 0.45],
+    ]
 )
 _CAR_PAINT = np.array(
-    [[0.7, 0.7, 0.72], [0.05, 0.05, 0.05], [0.4, 0.05, 0.04], [0.05, 0.1, 0.3], [0.3, 0.3, 0.32], [0.8, 0.8, 0.8]]
+    [
+        [0.7, 0.7, 0.72],
+        [0.05, 0.05, 0.05],
+        [0.4, 0.05, 0.04],
+        [0.05, 0.1, 0.3],
+        [0.3, 0.3, 0.32],
+        [0.8, 0.8, 0.8],
+    ]
 )
 _FAR = 1e4
 _FACES_PER_CAR = 12 * len(CAR_BOXES)
@@ -75,7 +89,9 @@ class GroundRaster:
         return out
 
 
-def fill_geometry(img: np.ndarray, geom: shapely.Geometry, value: int, x0: float, y1: float, mpp: float) -> None:
+def fill_geometry(
+    img: np.ndarray, geom: shapely.Geometry, value: int, x0: float, y1: float, mpp: float
+) -> None:
     """Fill the polygons of ``geom`` into a north-up raster whose top-left corner is (x0, y1) metres."""
     polys = [g for g in getattr(geom, "geoms", [geom]) if g.geom_type == "Polygon" and not g.is_empty]
     rings = [r for p in polys for r in (p.exterior, *p.interiors)]
@@ -83,7 +99,9 @@ def fill_geometry(img: np.ndarray, geom: shapely.Geometry, value: int, x0: float
         return
     shift = 4
     pts = [
-        np.round(((np.asarray(r.coords)[:, :2] - [x0, y1]) * [1, -1] / mpp - 0.5) * (1 << shift)).astype(np.int32)
+        np.round(((np.asarray(r.coords)[:, :2] - [x0, y1]) * [1, -1] / mpp - 0.5) * (1 << shift)).astype(
+            np.int32
+        )
         for r in rings
     ]
     cv2.fillPoly(img, pts, int(value), lineType=cv2.LINE_8, shift=shift)
@@ -94,7 +112,11 @@ def ground_raster(world: World, bbox: tuple[float, float, float, float], mpp: fl
     x0, y0, x1, y1 = bbox
     w, h = int(np.ceil((x1 - x0) / mpp)), int(np.ceil((y1 - y0) / mpp))
     img = np.full((h, w), CLASSES["terrain"], np.uint8)
-    for geom, cls in ((world.sidewalk, "sidewalk"), (world.drivable, "road"), (world.markings, "lane_marking")):
+    for geom, cls in (
+        (world.sidewalk, "sidewalk"),
+        (world.drivable, "road"),
+        (world.markings, "lane_marking"),
+    ):
         fill_geometry(img, shapely.clip_by_rect(geom, x0, y0, x1, y1), CLASSES[cls], x0, y1, mpp)
     return GroundRaster(img, x0, y1, mpp)
 
@@ -139,7 +161,9 @@ class _Scene:
         n = len(d)
         if not self.n_faces or n == 0:
             return np.full(n, np.inf, np.float32), np.full(n, -1, np.int64), np.zeros((n, 3), np.float32)
-        res = self.scene.run(o.astype(np.float32), d.astype(np.float32), dists=far.astype(np.float32).copy(), output=1)
+        res = self.scene.run(
+            o.astype(np.float32), d.astype(np.float32), dists=far.astype(np.float32).copy(), output=1
+        )
         prim = res["primID"].astype(np.int64)
         hit = prim >= 0
         prim[hit] += self.offsets[res["geomID"][hit]]
@@ -173,10 +197,14 @@ class Renderer:
         rng = np.random.default_rng(seed)
         self.world, self.cameras = world, cameras
         walls = world.walls
-        cv, cf, cp = car_mesh(parked_cars) if len(parked_cars) else (np.zeros((0, 3)), np.zeros((0, 3), int), [])
+        cv, cf, cp = (
+            car_mesh(parked_cars) if len(parked_cars) else (np.zeros((0, 3)), np.zeros((0, 3), int), [])
+        )
         self.n_wall_faces = len(walls.faces)
-        self.static_mesh = (np.concatenate([walls.vertices, cv]).astype(np.float32),
-                            np.concatenate([walls.faces, cf + len(walls.vertices)]).astype(np.int32))
+        self.static_mesh = (
+            np.concatenate([walls.vertices, cv]).astype(np.float32),
+            np.concatenate([walls.faces, cf + len(walls.vertices)]).astype(np.int32),
+        )
         self.n_static_faces = len(self.static_mesh[1])
         self.static = _Scene([self.static_mesh])
         nb = max(len(world.buildings), 1)
@@ -228,17 +256,29 @@ class Renderer:
         rot = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]], f32)
         d = self.rays @ rot.T
         o = self.origins @ rot.T + np.array([pose[0], pose[1], 0.0], f32)
-        dyn_v, dyn_f, dyn_p = car_mesh(traffic) if len(traffic) else (np.zeros((0, 3)), np.zeros((0, 3), int), [])
+        dyn_v, dyn_f, dyn_p = (
+            car_mesh(traffic) if len(traffic) else (np.zeros((0, 3)), np.zeros((0, 3), int), [])
+        )
         # One scene per frame with the traffic: rebuilding the BVH (tens of ms) is cheaper than a second pass.
         scene = _Scene([self.static_mesh, (dyn_v, dyn_f)]) if len(traffic) else self.static
         paint = _CAR_PAINT[np.asarray(traffic_paint, int) % len(_CAR_PAINT)]
         # numpy releases the GIL in its kernels, so shading chunks of rays in threads uses every core.
         bounds = np.linspace(0, len(d), self.workers + 1).astype(int)
-        parts = list(_pool(self.workers).map(
-            lambda k: self._shade(o[bounds[k]:bounds[k + 1]], d[bounds[k]:bounds[k + 1]], scene,
-                                  np.asarray(dyn_p, int), paint, pose, light, ground),
-            range(self.workers),
-        ))
+        parts = list(
+            _pool(self.workers).map(
+                lambda k: self._shade(
+                    o[bounds[k] : bounds[k + 1]],
+                    d[bounds[k] : bounds[k + 1]],
+                    scene,
+                    np.asarray(dyn_p, int),
+                    paint,
+                    pose,
+                    light,
+                    ground,
+                ),
+                range(self.workers),
+            )
+        )
         col = np.concatenate([c for c, _, _ in parts])
         sem = np.concatenate([m for _, m, _ in parts])
         car = np.concatenate([k for _, _, k in parts])
@@ -284,7 +324,9 @@ class Renderer:
         lut = np.zeros((256, 3), f32)
         for k, v in _GROUND_ALBEDO.items():
             lut[k] = v
-        grain = (0.84 + 0.72 * self._tex(self.noise_fine, gx, gy, 0.05) * self._tex(self.noise_coarse, gx, gy, 0.5))
+        grain = 0.84 + 0.72 * self._tex(self.noise_fine, gx, gy, 0.05) * self._tex(
+            self.noise_coarse, gx, gy, 0.5
+        )
         albedo[g] = lut[gc] * grain[:, None]
         spec[g] = f32(light.wet) * np.where(gc == CLASSES["terrain"], f32(0.1), f32(1.0))
 
@@ -310,8 +352,13 @@ class Renderer:
         # Cars: paint on the body, dark glass on the cabin.
         mesh = kind == 2
         for mask, part, paint, base, first_id in (
-            (mesh & (f_m >= self.n_wall_faces) & (f_m < self.n_static_faces), self.parked_part, self.parked_paint,
-             self.n_wall_faces, 0),
+            (
+                mesh & (f_m >= self.n_wall_faces) & (f_m < self.n_static_faces),
+                self.parked_part,
+                self.parked_paint,
+                self.n_wall_faces,
+                0,
+            ),
             (mesh & (f_m >= self.n_static_faces), dyn_p, traffic_paint, self.n_static_faces, self.n_parked),
         ):
             if not mask.any():
@@ -328,7 +375,9 @@ class Renderer:
         normal[g] = (0.0, 0.0, 1.0)
         mi = np.flatnonzero(mesh)
         nm = n_m[mi]
-        nm *= (-np.sign(np.einsum("ij,ij->i", nm, d[mi])) / np.maximum(np.linalg.norm(nm, axis=1), 1e-9))[:, None]
+        nm *= (-np.sign(np.einsum("ij,ij->i", nm, d[mi])) / np.maximum(np.linalg.norm(nm, axis=1), 1e-9))[
+            :, None
+        ]
         normal[mi] = nm
 
         sun = light.sun_dir.astype(f32)
@@ -361,7 +410,9 @@ class Renderer:
         """Tone-map, add rain streaks and sensor noise, and split the rays back into camera images."""
         cam = self.cameras[0]
         shape = (len(self.cameras), cam.height, cam.width)
-        img = np.sqrt(1.0 - np.exp(-np.float32(light.exposure) * colour.reshape(*shape, 3)))  # tone map, ~gamma 2
+        img = np.sqrt(
+            1.0 - np.exp(-np.float32(light.exposure) * colour.reshape(*shape, 3))
+        )  # tone map, ~gamma 2
         if light.rain_streaks > 0:
             drops = (rng.random(shape) < 0.002 * light.rain_streaks).astype(np.float32)
             k = np.zeros((15, 15), np.float32)
@@ -372,7 +423,9 @@ class Renderer:
         # frame would cost more than the shading).
         oy = rng.integers(0, self.sensor_noise.shape[0] - shape[1] + 1, shape[0])
         ox = rng.integers(0, self.sensor_noise.shape[1] - shape[2] + 1, shape[0])
-        noise = np.stack([self.sensor_noise[y : y + shape[1], x : x + shape[2]] for y, x in zip(oy, ox, strict=True)])
+        noise = np.stack(
+            [self.sensor_noise[y : y + shape[1], x : x + shape[2]] for y, x in zip(oy, ox, strict=True)]
+        )
         img = img * 255.0 + noise * np.float32(light.noise_sigma)
         rgb = np.clip(img, 0, 255).astype(np.uint8)
         return Frame(rgb, sem.reshape(shape), car.reshape(shape))

@@ -19,7 +19,9 @@ from holo.errors import InputError
 NUSCENES_IMAGE_SIZE = (1600, 900)
 
 #: channel: (translation xyz m, rotation wxyz, (f, cx, cy) at 1600x900).
-_N015: dict[str, tuple[tuple[float, float, float], tuple[float, float, float, float], tuple[float, float, float]]] = {
+_N015: dict[
+    str, tuple[tuple[float, float, float], tuple[float, float, float, float], tuple[float, float, float]]
+] = {
     "CAM_FRONT": (
         (1.70079118954, 0.0159456324149, 1.51095763913),
         (0.4998015430569128, -0.5030316162024876, 0.4997798114386805, -0.49737083824542755),

@@ -101,8 +101,11 @@ def write_sdmap(
                 for role, ring in [("outer", poly.exterior), *(("inner", i) for i in poly.interiors)]:
                     ids = [keys[k] for k in _node_key(np.asarray(ring.coords)[:-1, :2])]
                     simple = len(polys) == 1 and not poly.interiors
-                    w.add_way(osmium.osm.mutable.Way(id=way_id, nodes=[*ids, ids[0]], tags=tags if simple else {},
-                                                     version=1))
+                    w.add_way(
+                        osmium.osm.mutable.Way(
+                            id=way_id, nodes=[*ids, ids[0]], tags=tags if simple else {}, version=1
+                        )
+                    )
                     members.append(("w", way_id, role))
                     way_id += 1
             if len(members) > 1:

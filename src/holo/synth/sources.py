@@ -34,21 +34,34 @@ def from_osm(path: str | Path, seed: int, cfg: WorldConfig | None = None) -> Sou
     """
     path = Path(path)
     first = read_osm(path, progress=False)
-    x0, y0 = (first.bounds[0] - ORIGIN_MARGIN_M, first.bounds[1] - ORIGIN_MARGIN_M) if first.bounds else (0.0, 0.0)
+    x0, y0 = (
+        (first.bounds[0] - ORIGIN_MARGIN_M, first.bounds[1] - ORIGIN_MARGIN_M) if first.bounds else (0.0, 0.0)
+    )
     lat, lon = LocalENU(first.alignment.lat0, first.alignment.lon0).to_geodetic(x0, y0, 0.0)[:2].tolist()
     osm = read_osm(path, resolve_origin(f"{lat!r},{lon!r}"), progress=False)
     world = build_world(osm.roads, osm.buildings, seed, cfg)
     name = path.name.split(".")[0]
-    info = {"source": "osm", "file": path.name, "roads": len(world.roads), "buildings": len(world.buildings),
-            "attribution": "(c) OpenStreetMap contributors, ODbL"}
+    info = {
+        "source": "osm",
+        "file": path.name,
+        "roads": len(world.roads),
+        "buildings": len(world.buildings),
+        "attribution": "(c) OpenStreetMap contributors, ODbL",
+    }
     return Source(world, (lat, lon), name, info)
 
 
-def procedural(seed: int, cfg: ProceduralConfig | None = None, world_cfg: WorldConfig | None = None) -> Source:
+def procedural(
+    seed: int, cfg: ProceduralConfig | None = None, world_cfg: WorldConfig | None = None
+) -> Source:
     """A procedural city (jittered grid of streets and building lots)."""
     cfg = cfg or ProceduralConfig()
     roads, buildings = procedural_city(seed, cfg)
     world = build_world(roads, buildings, seed, world_cfg)
-    info = {"source": "procedural", "config": asdict(cfg), "roads": len(world.roads),
-            "buildings": len(world.buildings)}
+    info = {
+        "source": "procedural",
+        "config": asdict(cfg),
+        "roads": len(world.roads),
+        "buildings": len(world.buildings),
+    }
     return Source(world, PROCEDURAL_ORIGIN, f"procedural-{seed}", info)

@@ -111,8 +111,14 @@ class World:
 
     @property
     def bounds(self) -> tuple[float, float, float, float]:
-        return tuple(shapely.union(self.drivable.envelope, shapely.MultiPolygon(
-            [g for b in self.buildings for g in getattr(b.polygon, "geoms", [b.polygon])]).envelope).bounds)
+        return tuple(
+            shapely.union(
+                self.drivable.envelope,
+                shapely.MultiPolygon(
+                    [g for b in self.buildings for g in getattr(b.polygon, "geoms", [b.polygon])]
+                ).envelope,
+            ).bounds
+        )
 
 
 def road_width(road: Road, cfg: WorldConfig) -> float:
@@ -189,11 +195,18 @@ def _walls(buildings: list[Building]) -> Walls:
                 m = len(a)
                 h = float(b.height)
                 quad = np.concatenate(
-                    [np.c_[a, np.zeros(m)], np.c_[e, np.zeros(m)], np.c_[e, np.full(m, h)], np.c_[a, np.full(m, h)]],
+                    [
+                        np.c_[a, np.zeros(m)],
+                        np.c_[e, np.zeros(m)],
+                        np.c_[e, np.full(m, h)],
+                        np.c_[a, np.full(m, h)],
+                    ],
                     axis=1,
                 ).reshape(-1, 3)
                 base = nv + 4 * np.arange(m)[:, None]
-                tri = np.concatenate([base + np.array([0, 1, 2]), base + np.array([0, 2, 3])], axis=1).reshape(-1, 3)
+                tri = np.concatenate(
+                    [base + np.array([0, 1, 2]), base + np.array([0, 2, 3])], axis=1
+                ).reshape(-1, 3)
                 verts.append(quad)
                 faces.append(tri)
                 nv += 4 * m
@@ -215,7 +228,11 @@ def _walls(buildings: list[Building]) -> Walls:
 
 
 def _parked_cars(
-    roads: list[Road], widths: np.ndarray, junctions: shapely.Geometry, cfg: WorldConfig, rng: np.random.Generator
+    roads: list[Road],
+    widths: np.ndarray,
+    junctions: shapely.Geometry,
+    cfg: WorldConfig,
+    rng: np.random.Generator,
 ) -> np.ndarray:
     cars = []
     for r, w in zip(roads, widths, strict=True):
@@ -259,15 +276,19 @@ def build_world(
         raise InputError("the map has no drivable roads (no usable OSM highway ways of the drivable classes)")
     rng = np.random.default_rng(seed)
     widths = np.array([road_width(r, cfg) for r in roads])
-    road_polys = list(shapely.buffer([r.line for r in roads], widths / 2, cap_style="flat", join_style="round"))
+    road_polys = list(
+        shapely.buffer([r.line for r in roads], widths / 2, cap_style="flat", join_style="round")
+    )
     graph = build_graph(roads)
     junction_pts = [n for n, d in graph.degree() if d >= 3]
     junction_r = []
     for n in junction_pts:
         wmax = max(widths[graph.edges[n, m]["road"]] for m in graph.neighbors(n))
         junction_r.append(0.5 * wmax + 2.0)
-    junctions = shapely.union_all(shapely.buffer(shapely.points(junction_pts), junction_r)) if junction_pts else (
-        shapely.Polygon()
+    junctions = (
+        shapely.union_all(shapely.buffer(shapely.points(junction_pts), junction_r))
+        if junction_pts
+        else (shapely.Polygon())
     )
     # Round caps at junction nodes and dead ends close the gaps flat caps leave between segments.
     node_disks = shapely.buffer(
@@ -275,7 +296,9 @@ def build_world(
         np.repeat(widths / 2, 2),
     )
     drivable = shapely.union_all([*road_polys, *node_disks]).buffer(0)
-    markings = shapely.union_all(shapely.buffer(_markings(roads, widths, cfg), cfg.marking_width / 2, cap_style="flat"))
+    markings = shapely.union_all(
+        shapely.buffer(_markings(roads, widths, cfg), cfg.marking_width / 2, cap_style="flat")
+    )
     markings = shapely.intersection(shapely.difference(markings, junctions), drivable.buffer(-0.2))
     kept: list[Building] = []
     clear = drivable.buffer(cfg.sidewalk_width)
@@ -287,7 +310,9 @@ def build_world(
             continue
         height = b.height
         if height is None or not math.isfinite(height):
-            height = rng.integers(cfg.levels_range[0], cfg.levels_range[1] + 1) * cfg.floor_height + rng.uniform(0, 1.5)
+            height = rng.integers(
+                cfg.levels_range[0], cfg.levels_range[1] + 1
+            ) * cfg.floor_height + rng.uniform(0, 1.5)
         geom = parts[0] if len(parts) == 1 else shapely.MultiPolygon(parts)
         kept.append(Building(b.osm_id, geom, max(float(height), cfg.min_building_height), dict(b.tags)))
     built = shapely.union_all([b.polygon for b in kept]) if kept else shapely.Polygon()
@@ -297,4 +322,17 @@ def build_world(
     cars = _parked_cars(roads, widths, junctions, cfg, rng)
     if len(cars):
         cars = cars[~shapely.intersects(built, car_footprints(cars))]
-    return World(roads, kept, widths, drivable, road_polys, junctions, markings, sidewalk, _walls(kept), cars, graph, cfg)
+    return World(
+        roads,
+        kept,
+        widths,
+        drivable,
+        road_polys,
+        junctions,
+        markings,
+        sidewalk,
+        _walls(kept),
+        cars,
+        graph,
+        cfg,
+    )

@@ -150,6 +150,11 @@ def test_config_and_batch_errors_name_the_field():
     batch["map"] = batch["map"][..., :64]
     with pytest.raises(InputError, match=r"batch\['map'\]"):
         model(batch)
+    cfg = load_config("holo_synth_cpu.yaml")
+    batch = make_batch(cfg, batch=1)
+    batch["images"] = batch["images"][..., :128]
+    with pytest.raises(InputError, match=r"batch\['images'\] must be \[B, N, 3, 64, 176\]"):
+        build_model(cfg)(batch)
 
 
 @pytest.mark.slow

@@ -108,7 +108,9 @@ class ImageBackbone(nn.Module):
         self.net = BACKBONES[name].from_name(name)
         if weights == "packaged":
             if name not in PACKAGED_WEIGHTS:
-                raise InputError(f"model.image_backbone.weights: no packaged weights for {name!r}, give a file")
+                raise InputError(
+                    f"model.image_backbone.weights: no packaged weights for {name!r}, give a file"
+                )
             weights = PACKAGED_WEIGHTS[name]()
         if weights:
             load_state_dict_file(self.net, weights, "model.image_backbone")

@@ -141,7 +141,7 @@ class BEVPerception(nn.Module):
         super().__init__()
         if mode not in ("camera", "oracle"):
             raise ValueError(f"model.bev_input must be 'camera' or 'oracle', got {mode!r}")
-        self.mode = mode
+        self.mode, self.image_size = mode, tuple(image_size)
         if mode == "camera":
             self.backbone = ImageBackbone(backbone, backbone_channels, backbone_weights)
             self.lift = LiftSplat(grid, image_size, backbone_channels, context_channels, depth, z_range)

@@ -52,8 +52,13 @@ class HOLO(nn.Module):
                 raise InputError(
                     f"oracle BEV needs batch['bev_target'] [B, 2, {self.bev_grid.height}, {self.bev_grid.width}], got {got}"
                 )
-        elif "images" not in batch:
-            raise InputError("batch['images'] is missing (camera BEV input)")
+        else:
+            im = batch.get("images")
+            if im is None or im.dim() != 5 or tuple(im.shape[-2:]) != self.bev.image_size:
+                got = None if im is None else tuple(im.shape)
+                raise InputError(
+                    f"batch['images'] must be [B, N, 3, {', '.join(map(str, self.bev.image_size))}], got {got}"
+                )
 
     def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, Any]:
         self.check_batch(batch)

@@ -143,6 +143,11 @@ def car_mesh(cars: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return v.reshape(-1, 3), f.reshape(-1, 3).astype(np.int32), np.tile(tp, len(cars))
 
 
+def _c32(a: np.ndarray) -> np.ndarray:
+    """C-contiguous float32 view of ``a``, copying only when needed."""
+    return np.ascontiguousarray(a, dtype=np.float32)
+
+
 class _Scene:
     """An Embree scene over one or more meshes; face ids run on across the meshes in order."""
 
@@ -161,21 +166,21 @@ class _Scene:
         n = len(d)
         if not self.n_faces or n == 0:
             return np.full(n, np.inf, np.float32), np.full(n, -1, np.int64), np.zeros((n, 3), np.float32)
-        res = self.scene.run(
-            o.astype(np.float32), d.astype(np.float32), dists=far.astype(np.float32).copy(), output=1
-        )
+        f32 = np.float32
+        # dists is overwritten by Embree with the hit distances: hand it a private copy.
+        res = self.scene.run(_c32(o), _c32(d), dists=np.array(far, dtype=f32), output=1)
         prim = res["primID"].astype(np.int64)
         hit = prim >= 0
         prim[hit] += self.offsets[res["geomID"][hit]]
-        t = np.where(hit, res["tfar"], np.inf).astype(np.float32)
-        return t, prim, res["Ng"].astype(np.float32)
+        t = np.where(hit, res["tfar"], f32(np.inf))
+        return t, prim, _c32(res["Ng"])
 
     def occluded(self, o: np.ndarray, d: np.ndarray, far: float) -> np.ndarray:
         """Whether anything lies within ``far`` along each ray (any-hit query)."""
         if not self.n_faces or len(d) == 0:
             return np.zeros(len(d), bool)
         dists = np.full(len(d), far, np.float32)
-        return self.scene.run(o.astype(np.float32), d.astype(np.float32), dists=dists, query="OCCLUDED") >= 0
+        return self.scene.run(_c32(o), _c32(d), dists=dists, query="OCCLUDED") >= 0
 
 
 @dataclass

@@ -151,3 +151,36 @@ def test_cli_procedural_end_to_end(tmp_path, capsys):
     meta = json.loads((out / "holo" / "meta.json").read_text())
     assert meta["seed"] == 4 and meta["settings"]["image_size"] == [64, 36]
     assert len(list((out / "samples" / "CAM_FRONT").glob("*.jpg"))) == 3
+
+
+@pytest.mark.slow
+def test_sigterm_leaves_no_dataset(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "ds"
+    cmd = [
+        sys.executable,
+        "-m",
+        "holo.cli.main",
+        "synth",
+        "--procedural",
+        "--out",
+        str(out),
+        "--scenes",
+        "3",
+        "--image-size",
+        "320x180",
+        "--no-progress",
+    ]
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 60
+    while not any(p.name.startswith(".ds.partial") for p in tmp_path.iterdir()):
+        assert proc.poll() is None and time.monotonic() < deadline
+        time.sleep(0.05)
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=60) == 128 + signal.SIGTERM
+    assert list(tmp_path.iterdir()) == []

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import re
+import signal
 from dataclasses import replace
 
 from holo.errors import InputError
@@ -17,6 +18,10 @@ def _size(text: str) -> tuple[int, int]:
     if w <= 0 or h <= 0:
         raise argparse.ArgumentTypeError(f"image size '{text}' must be positive")
     return w, h
+
+
+def _terminate(signum: int, frame: object) -> None:
+    raise SystemExit(128 + signum)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -77,15 +82,20 @@ def run(args: argparse.Namespace) -> int:
         conditions=tuple(c.strip() for c in args.conditions.split(",") if c.strip()),
     )
     source = procedural(args.seed) if args.procedural else from_osm(args.osm, args.seed)
-    generate(
-        out,
-        source.world,
-        source.origin,
-        source.location,
-        cfg,
-        overwrite=args.overwrite,
-        world_info=source.info,
-        progress=not args.no_progress,
-    )
+    # SIGTERM unwinds like Ctrl-C, so the staging folder of an interrupted run is removed.
+    previous = signal.signal(signal.SIGTERM, _terminate)
+    try:
+        generate(
+            out,
+            source.world,
+            source.origin,
+            source.location,
+            cfg,
+            overwrite=args.overwrite,
+            world_info=source.info,
+            progress=not args.no_progress,
+        )
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     print(f"wrote {cfg.scenes} scenes of {source.location} to {out}")
     return 0

@@ -281,3 +281,22 @@ def test_car_annotations_match_the_renders(busy_dataset):
         checked += 1
         on_car += seen
     assert checked >= 5 and on_car / checked >= 0.9, (on_car, checked)
+
+
+def test_no_car_overlaps_the_ego(busy_dataset):
+    from holo.synth.generate import ego_body_poses
+    from holo.synth.world import car_footprints
+
+    root, _, cfg = busy_dataset
+    nusc = _load(root, cfg)
+    assert any(
+        nusc.get("attribute", a["attribute_tokens"][0])["name"] == "vehicle.moving"
+        for a in nusc.sample_annotation
+    )
+    for ann in nusc.sample_annotation:
+        sample = nusc.get("sample", ann["sample_token"])
+        ep = nusc.get("ego_pose", nusc.get("sample_data", sample["data"]["CAM_FRONT"])["ego_pose_token"])
+        yaw = Quaternion(ep["rotation"]).yaw_pitch_roll[0]
+        ego = car_footprints(ego_body_poses(np.array([[*ep["translation"][:2], yaw]])))[0]
+        box = shapely.Polygon(nusc.get_box(ann["token"]).bottom_corners()[:2].T)
+        assert not box.intersects(ego)

@@ -30,6 +30,8 @@ from holo.synth.trajectory import DriveConfig, Trajectory, drive
 from holo.synth.world import CLASSES, World, car_footprints
 
 GENERATOR = "holo.synth"
+#: Distance (m) from the rear axle (ego origin) forward to the centre of the ego's body.
+EGO_CENTRE_AHEAD_M = 1.3
 #: Format of this dataset layout, recorded in meta.json.
 LAYOUT_VERSION = 1
 
@@ -91,21 +93,19 @@ def _annotate(
     pose: np.ndarray,
     parked: np.ndarray,
     others: np.ndarray,
-    keep: np.ndarray,
     scene: int,
     radius: float,
 ) -> None:
-    """Boxes of the parked and (shown) moving cars within ``radius`` whose silhouette reaches a camera."""
-    moving = np.flatnonzero(keep)
-    cars = np.concatenate([parked, others[moving]]).reshape(-1, 3)
-    ids = np.arange(len(cars))  # the renderer's car ids: parked first, then the shown traffic
+    """Boxes of the parked and moving cars within ``radius`` whose silhouette reaches a camera."""
+    cars = np.concatenate([parked, others]).reshape(-1, 3)
+    ids = np.arange(len(cars))  # the renderer's car ids: parked first, then the traffic
     near = np.hypot(cars[:, 0] - pose[0], cars[:, 1] - pose[1]) <= radius
     vis, sil = car_visibility(frame.car, cams, pose, cars[near], ids[near])
     for j, v, si in zip(np.flatnonzero(near), vis, sil, strict=True):
         if si == 0:
             continue
         parked_car = j < len(parked)
-        key = (scene, "parked", int(j)) if parked_car else (scene, "moving", int(moving[j - len(parked)]))
+        key = (scene, "parked" if parked_car else "moving", int(j))
         tables.add_car(
             sample,
             key,
@@ -116,15 +116,33 @@ def _annotate(
         )
 
 
+def ego_body_poses(poses: np.ndarray) -> np.ndarray:
+    """Centres (x, y, yaw) of the ego's body: the ego frame's origin is the rear axle, not the centre."""
+    return (
+        poses
+        + np.c_[
+            EGO_CENTRE_AHEAD_M * np.cos(poses[:, 2]),
+            EGO_CENTRE_AHEAD_M * np.sin(poses[:, 2]),
+            0 * poses[:, 2],
+        ]
+    )
+
+
 def _traffic(
     world: World, ego: Trajectory, n: int, cfg: DriveConfig, rng: np.random.Generator
 ) -> list[Trajectory]:
-    cars = []
-    for _ in range(n):
+    """Up to ``n`` cars driving near the ego; a car that would ever touch the ego is redrawn."""
+    ego_boxes = shapely.buffer(car_footprints(ego_body_poses(ego.poses)), 1.0)
+    cars: list[Trajectory] = []
+    for _ in range(4 * n):
+        if len(cars) == n:
+            break
         try:
-            cars.append(drive(world, rng, cfg, near=ego.xy[0], near_radius=120.0))
+            car = drive(world, rng, cfg, near=ego.xy[0], near_radius=120.0)
         except InputError:
             break
+        if not shapely.intersects(ego_boxes, car_footprints(car.poses)).any():
+            cars.append(car)
     return cars
 
 
@@ -192,15 +210,8 @@ def generate(
             for k, pose in enumerate(ego.poses):
                 sample = tables.add_sample(scene, t0 + round(ego.t[k] * 1e6))
                 others = np.array([c.poses[k] for c in cars]).reshape(-1, 3)
-                # Traffic that would overlap the ego is hidden for that frame.
-                ego_box = car_footprints(pose[None])[0].buffer(1.0)
-                keep = (
-                    ~shapely.intersects(car_footprints(others), ego_box) if len(others) else np.zeros(0, bool)
-                )
-                frame = renderer.render(
-                    pose, others[keep], paint[keep], light, ground, _scene_rng(cfg.seed, 2, i, k)
-                )
-                _annotate(tables, sample, frame, cams, pose, parked, others, keep, i, cfg.annotate_radius_m)
+                frame = renderer.render(pose, others, paint, light, ground, _scene_rng(cfg.seed, 2, i, k))
+                _annotate(tables, sample, frame, cams, pose, parked, others, i, cfg.annotate_radius_m)
                 for c, cam in enumerate(cams):
                     fname = f"samples/{cam.channel}/{name}__{cam.channel}__{sample['timestamp']}.jpg"
                     jpg = _encode(

@@ -50,14 +50,17 @@ def apply_overrides(cfg: DictConfig, overrides: list[str] | tuple[str, ...] = ()
     return cfg
 
 
-def load_config(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
-    """Load a YAML config (with optional ``defaults: [base.yaml]`` list of files it extends)."""
-    path = Path(path)
+def _load_raw(path: Path) -> DictConfig:
     if not path.is_file():
         raise InputError(f"config file {path} does not exist")
     raw = OmegaConf.load(path)
     bases = raw.pop("defaults", []) if isinstance(raw, DictConfig) else []
-    cfg = OmegaConf.merge(*[load_config(path.parent / b) for b in bases], raw) if bases else raw
+    return OmegaConf.merge(*[_load_raw(path.parent / b) for b in bases], raw) if bases else raw
+
+
+def load_config(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> DictConfig:
+    """Load a YAML config (a ``defaults: [base.yaml, ...]`` list names files it extends), then overrides."""
+    cfg = _load_raw(Path(path))
     OmegaConf.set_struct(cfg, True)
     return apply_overrides(cfg, overrides)
 

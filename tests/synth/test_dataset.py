@@ -83,6 +83,14 @@ def test_drivable_area_under_every_ego_pose(busy_dataset):
         assert mask.shape == (1, 10, 10) and mask.all()
         assert basemap.is_on_mask(np.array([x]), np.array([y]))[0]
     assert nmap.road_segment and nmap.lane
+    _assert_map_polygons_valid(nmap)
+
+
+def _assert_map_polygons_valid(nmap) -> None:
+    tokens = [t for rec in nmap.drivable_area for t in rec["polygon_tokens"]]
+    tokens += [rec["polygon_token"] for rec in (*nmap.road_segment, *nmap.lane)]
+    bad = [shapely.is_valid_reason(p) for p in map(nmap.extract_polygon, tokens) if not p.is_valid]
+    assert not bad, bad[:3]
 
 
 def _project(nusc, sd, pts_world):
@@ -229,6 +237,7 @@ def test_helsinki_dataset_geometry(tmp_path):
     generate(root, src.world, src.origin, src.location, cfg, progress=False)
     nusc = _load(root, cfg)
     nmap = open_map(root, "helsinki")
+    _assert_map_polygons_valid(nmap)
     for ep in nusc.ego_pose:
         x, y, _ = ep["translation"]
         assert nmap.get_map_mask((x, y, 1.0, 1.0), 0.0, ["drivable_area"], (10, 10)).all()

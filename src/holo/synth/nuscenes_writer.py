@@ -38,6 +38,10 @@ MAP_POLYGON_LAYERS = (
 MAP_LINE_LAYERS = ("road_divider", "lane_divider", "traffic_light")
 
 
+#: Grid (m) the map-expansion coordinates are snapped to.
+MAP_GRID_M = 1e-3
+
+
 class Tokens:
     """Deterministic nuScenes-style tokens (32 hex digits)."""
 
@@ -112,7 +116,7 @@ class MapExpansion:
         out = []
         for x, y in np.asarray(coords)[:, :2]:
             t = self.tok()
-            self.layers["node"].append({"token": t, "x": round(float(x), 4), "y": round(float(y), 4)})
+            self.layers["node"].append({"token": t, "x": round(float(x), 3), "y": round(float(y), 3)})
             out.append(t)
         return out
 
@@ -129,6 +133,8 @@ class MapExpansion:
         return t
 
     def polygons(self, geom: shapely.Geometry) -> list[str]:
+        """Write the polygons of ``geom`` snapped to a 1 mm grid, which keeps them valid as written."""
+        geom = shapely.set_precision(geom, MAP_GRID_M)
         return [
             self.polygon(g) for g in getattr(geom, "geoms", [geom]) if g.geom_type == "Polygon" and g.area > 0
         ]

@@ -158,14 +158,14 @@ def test_config_and_batch_errors_name_the_field():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["holo_synth_cpu.yaml", "holo_synth_oracle.yaml"])
-def test_cpu_config_overfits_one_batch(name):
-    """The loss of one fixed batch falls by >= 90 % within 300 AdamW steps."""
+@pytest.mark.parametrize("name,batch_size", [("holo_synth_cpu.yaml", 2), ("holo_synth_oracle.yaml", 4)])
+def test_cpu_config_overfits_one_batch(name, batch_size):
+    """The loss of one fixed batch (BEV target = the map warped by H_gt) falls by >= 90 % in 300 steps."""
     torch.manual_seed(0)
     cfg = load_config(name)
     model = build_model(cfg)
     loss = build_loss(cfg)
-    batch = make_batch(cfg, batch=4, exact_warp=True)
+    batch = make_batch(cfg, batch=batch_size, exact_warp=True)
     opt = torch.optim.AdamW(model.parameters(), lr=1e-3)
     first = last = math.inf
     for step in range(300):

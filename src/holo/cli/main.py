@@ -23,6 +23,7 @@ COMMAND_MODULES: list[str] = [
     "holo.cli.train",
     "holo.cli.localize",
     "holo.cli.export",
+    "holo.cli.bench",
 ]
 
 

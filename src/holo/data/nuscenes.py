@@ -62,7 +62,12 @@ class NuScenesAdapter:
         return self.holo_meta is not None
 
     def split_scenes(self, split: str) -> list[str]:
-        """Scene names of a split: holo's split file for synthetic data, else the official splits."""
+        """Scene names of a split: holo's split file for synthetic data, else the official splits.
+
+        ``all`` is every scene of the tables.
+        """
+        if split == "all":
+            return [scene["name"] for scene in self.nusc.scene]
         if self.is_synthetic:
             splits = json.loads((self.dataroot / "holo" / "splits.json").read_text())
         else:

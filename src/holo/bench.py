@@ -1,0 +1,168 @@
+"""Latency per stage, FPS and GFLOPs of a HOLO config on the current device (``holo bench``).
+
+Timings are medians over many repeats after warm-up, synchronising CUDA around each; FLOPs come from
+``torch.utils.flop_counter`` on the forward pass at batch 1 (multiply and add counted separately, so
+GMACs = GFLOPs / 2 — the unit most papers call "GFLOPs"). The marginal cost of one more iteration is
+the difference between the largest and smallest iteration counts asked for, per iteration.
+"""
+
+from __future__ import annotations
+
+import platform
+import statistics
+import time
+from collections.abc import Callable
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+from torch.utils.flop_counter import FlopCounterMode
+
+from holo.config import grids
+from holo.geometry import SE2, relative_pose_to_homography
+from holo.models import build_model
+
+
+def synthetic_batch(cfg: DictConfig, device: torch.device) -> dict[str, torch.Tensor]:
+    """A batch of one with a ring of cameras looking outwards: costs do not depend on the values."""
+    bev, map_grid = grids(cfg)
+    h, w = (int(v) for v in cfg.data.image_size)
+    n = int(cfg.data.get("n_cameras", 6))
+    yaw = torch.arange(n) * (2 * torch.pi / n)
+    c, s, z, o = yaw.cos(), yaw.sin(), torch.zeros(n), torch.ones(n)
+    rz = torch.stack(
+        [torch.stack([c, -s, z], -1), torch.stack([s, c, z], -1), torch.stack([z, z, o], -1)], -2
+    )
+    cam_to_ego = torch.tensor([[0.0, 0, 1], [-1, 0, 0], [0, -1, 0]])  # optical axis forward, x right
+    k = torch.tensor([[0.5 * w, 0, w / 2], [0, 0.5 * w, h / 2], [0, 0, 1]])
+    g = torch.Generator().manual_seed(0)
+    rel = SE2(torch.tensor([[3.0, -2.0, 0.1]], dtype=torch.float64))
+    batch = {
+        "images": torch.randn(1, n, 3, h, w, generator=g),
+        "intrinsics": k.expand(1, n, 3, 3).contiguous(),
+        "sensor2ego_rot": (rz @ cam_to_ego)[None],
+        "sensor2ego_trans": torch.tensor([1.0, 0.0, 1.5]).expand(1, n, 3).contiguous(),
+        "post_rot": torch.eye(3).expand(1, n, 3, 3).contiguous(),
+        "post_trans": torch.zeros(1, n, 3),
+        "map": (torch.rand(1, 2, map_grid.height, map_grid.width, generator=g) > 0.8).float(),
+        "bev_target": (torch.rand(1, 2, bev.height, bev.width, generator=g) > 0.8).float(),
+        "H_gt": relative_pose_to_homography(rel, bev, map_grid).float(),
+    }
+    return {k_: v.to(device) for k_, v in batch.items()}
+
+
+def median_seconds(fn: Callable[[], object], device: torch.device, repeats: int, warmup: int) -> float:
+    def timed() -> float:
+        if device.type == "cuda":
+            torch.cuda.synchronize(device)
+        t = time.perf_counter()
+        fn()
+        if device.type == "cuda":
+            torch.cuda.synchronize(device)
+        return time.perf_counter() - t
+
+    for _ in range(warmup):
+        timed()
+    return statistics.median(timed() for _ in range(repeats))
+
+
+def gflops(model: torch.nn.Module, batch: dict) -> float:
+    counter = FlopCounterMode(display=False)
+    with torch.inference_mode(), counter:
+        model(batch)
+    return counter.get_total_flops() / 1e9
+
+
+def stage_latency(
+    model: torch.nn.Module, batch: dict, device: torch.device, repeats: int, warmup: int
+) -> dict[str, float]:
+    """Median milliseconds of each stage of one forward pass, and of the whole model."""
+    from holo.models.correlation import correlation_pyramid
+
+    ms = lambda fn: 1e3 * median_seconds(fn, device, repeats, warmup)  # noqa: E731
+    out: dict[str, float] = {}
+    with torch.inference_mode():
+        bev = model.bev
+        if bev.mode == "camera":
+            images = batch["images"].flatten(0, 1)
+            out["image backbone"] = ms(lambda: bev.backbone(images))
+            feats = bev.backbone(images)
+            out["view transform"] = ms(lambda: bev.lift(feats, batch))
+            grid_feats = bev.lift(feats, batch)
+        else:
+            grid_feats = batch["bev_target"]
+        out["BEV encoder"] = ms(lambda: bev.seg_head(bev.encoder(grid_feats)))
+        out["map encoder"] = ms(lambda: model.map_encoder(batch["map"]))
+        phi_bev, _ = bev(batch)
+        phi_map, _ = model.map_encoder(batch["map"])
+        est = model.estimator
+        if hasattr(est, "encoder") and hasattr(est, "levels"):
+            out["correlation (encoder + volume)"] = ms(
+                lambda: correlation_pyramid(est.encoder(phi_bev), est.encoder(phi_map), est.levels)
+            )
+        out["pose estimator (all iterations)"] = ms(lambda: est(phi_bev, phi_map))
+        out["whole model"] = ms(lambda: model(batch))
+    return out
+
+
+def run_benchmark(
+    cfg: DictConfig,
+    iterations: list[int],
+    device: str = "cpu",
+    repeats: int = 20,
+    warmup: int = 3,
+    flops: bool = True,
+) -> dict:
+    """Latency per stage and FPS for each iteration count, GFLOPs, and the marginal cost per iteration."""
+    dev = torch.device(device)
+    batch = synthetic_batch(cfg, dev)
+    result: dict = {
+        "device": _device_name(dev),
+        "torch": torch.__version__,
+        "threads": torch.get_num_threads(),
+        "config_model": cfg.model.get("name", "holo"),
+        "repeats": repeats,
+        "runs": {},
+    }
+    for n in iterations:
+        c = OmegaConf.create(OmegaConf.to_container(cfg))
+        OmegaConf.update(c, "model.estimator.iterations", n)
+        torch.manual_seed(0)
+        model = build_model(c).to(dev).eval()
+        stages = stage_latency(model, batch, dev, repeats, warmup)
+        run = {"stages_ms": stages, "fps": 1e3 / stages["whole model"]}
+        if flops:
+            run["gflops"] = gflops(model, batch)
+        result["runs"][str(n)] = run
+    lo, hi = str(min(iterations)), str(max(iterations))
+    if hi != lo:
+        span = max(iterations) - min(iterations)
+        r_lo, r_hi = result["runs"][lo], result["runs"][hi]
+        result["per_iteration"] = {
+            "ms": (r_hi["stages_ms"]["whole model"] - r_lo["stages_ms"]["whole model"]) / span,
+            "fps_change_pct": 100.0 * ((r_hi["fps"] / r_lo["fps"]) ** (1 / span) - 1),
+        }
+        if flops:
+            result["per_iteration"]["gflops"] = (r_hi["gflops"] - r_lo["gflops"]) / span
+    return result
+
+
+def _device_name(dev: torch.device) -> str:
+    if dev.type == "cuda":
+        return torch.cuda.get_device_name(dev)
+    return f"{platform.processor() or platform.machine()} CPU"
+
+
+def format_benchmark(result: dict) -> str:
+    lines = [
+        f"device: {result['device']} (torch {result['torch']}, {result['threads']} threads), "
+        f"median of {result['repeats']} runs"
+    ]
+    for n, run in result["runs"].items():
+        g = f", {run['gflops']:.2f} GFLOPs ({run['gflops'] / 2:.2f} GMACs)" if "gflops" in run else ""
+        lines.append(f"\n{n} iteration(s): {run['fps']:.2f} FPS{g}")
+        lines += [f"  {stage:34s} {ms:9.2f} ms" for stage, ms in run["stages_ms"].items()]
+    if "per_iteration" in result:
+        p = result["per_iteration"]
+        g = f", +{p['gflops']:.3f} GFLOPs" if "gflops" in p else ""
+        lines.append(f"\none more iteration: +{p['ms']:.2f} ms{g}, {p['fps_change_pct']:+.2f} % FPS")
+    return "\n".join(lines)

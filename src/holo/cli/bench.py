@@ -1,0 +1,44 @@
+"""``holo bench CONFIG [--iterations 1 2 6] [--json OUT]``: latency per stage, FPS, GFLOPs."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def _bench(args: argparse.Namespace) -> int:
+    import torch
+
+    from holo.bench import format_benchmark, run_benchmark
+    from holo.config import load_config
+    from holo.errors import InputError
+
+    if args.device.startswith("cuda") and not torch.cuda.is_available():
+        raise InputError("--device cuda asked for, but no CUDA device is available")
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    cfg = load_config(args.config, args.overrides)
+    result = run_benchmark(
+        cfg, sorted(set(args.iterations)), args.device, args.repeats, args.warmup, flops=not args.no_flops
+    )
+    result["config"] = str(args.config)
+    print(format_benchmark(result))
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(result, indent=2))
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("bench", help="latency per stage, FPS and GFLOPs of a config")
+    p.add_argument("config")
+    p.add_argument("--iterations", type=int, nargs="+", default=[1, 2, 6])
+    p.add_argument("--device", default="cpu", help="cpu or cuda[:N]")
+    p.add_argument("--repeats", type=int, default=20)
+    p.add_argument("--warmup", type=int, default=3)
+    p.add_argument("--threads", type=int, help="torch CPU threads")
+    p.add_argument("--no-flops", action="store_true", help="skip FLOP counting")
+    p.add_argument("--json", help="write the numbers to this file")
+    p.add_argument("overrides", nargs="*", help="config overrides key=value")
+    p.set_defaults(func=_bench)

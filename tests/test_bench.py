@@ -1,0 +1,36 @@
+import json
+
+from holo.cli.main import main
+
+
+def test_bench_json_has_the_stated_keys(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    args = [
+        "bench",
+        "configs/holo_synth_oracle.yaml",
+        "--iterations",
+        "1",
+        "2",
+        "--repeats",
+        "1",
+        "--warmup",
+        "1",
+        "--json",
+        str(out),
+    ]
+    assert main(args) == 0
+    r = json.loads(out.read_text())
+    assert {"device", "torch", "threads", "runs", "per_iteration"} <= set(r)
+    assert set(r["runs"]) == {"1", "2"}
+    for run in r["runs"].values():
+        assert run["fps"] > 0 and run["gflops"] > 0
+        assert {
+            "BEV encoder",
+            "map encoder",
+            "correlation (encoder + volume)",
+            "pose estimator (all iterations)",
+            "whole model",
+        } <= set(run["stages_ms"])
+    assert r["runs"]["2"]["gflops"] > r["runs"]["1"]["gflops"]  # an iteration costs something
+    assert r["per_iteration"]["gflops"] < 0.98 * 2  # under the paper's +0.98 GFLOPs (in MACs), tiny config
+    assert "one more iteration" in capsys.readouterr().out

@@ -13,6 +13,7 @@ attention kernel gets the formula torch uses for its CUDA attention kernels.
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import statistics
 import time
@@ -35,6 +36,19 @@ PAPER_GFLOPS_PER_ITERATION = 0.98
 def _cpu_sdpa_flops(query_shape, key_shape, value_shape, *args, out_shape=None, **kwargs) -> int:
     """torch counts the CUDA attention kernels only; the CPU one does the same two matrix products."""
     return sdpa_flop_count(query_shape, key_shape, value_shape)
+
+
+def machine() -> str:
+    """CPU model, core count and current load (latency on a shared machine is only indicative)."""
+    name = platform.processor() or platform.machine()
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.exists():
+        for line in cpuinfo.read_text().splitlines():
+            if line.startswith("model name"):
+                name = line.split(":", 1)[1].strip()
+                break
+    load = f", load average {os.getloadavg()[0]:.1f}" if hasattr(os, "getloadavg") else ""
+    return f"{name}, {os.cpu_count()} cores{load}"
 
 
 def dummy_batch(cfg) -> dict[str, torch.Tensor]:

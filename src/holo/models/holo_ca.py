@@ -165,6 +165,6 @@ class CrossAttentionEstimator(nn.Module):
                 h = pred.h @ h0_inv @ state.h
                 corners = homography_to_corners(h, src)
                 pose = homography_to_relative_pose(h, self.bev, self.map_grid).data
-            state = PoseState(h, corners, pose, pred.valid & state.valid)
+            state = PoseState(h, corners, pose, pred.valid)  # invalid: pred.h is H_0, so H_k is kept
             states.append(state)
         return stack_states(states)

@@ -37,3 +37,4 @@ train:
   strategy: auto
   precision: 32-true
   accumulate: 1
+  threads: null           # torch CPU threads (null: torch default)

@@ -7,6 +7,7 @@ import os
 from pathlib import Path
 
 import lightning as L
+import torch
 from lightning.pytorch.callbacks import LearningRateMonitor, ModelCheckpoint, TQDMProgressBar
 from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
 from lightning.pytorch.plugins.io import TorchCheckpointIO
@@ -75,6 +76,9 @@ def build_trainer(cfg: DictConfig, run_dir: Path) -> L.Trainer:
 def train(cfg: DictConfig, run_dir: str | Path, resume: bool = False) -> Path:
     """Train (or resume from ``run_dir/checkpoints/last.ckpt``); returns the path of ``last.ckpt``."""
     run_dir = Path(run_dir)
+    if cfg.train.get("threads"):
+        # On a shared CPU, fewer intra-op threads avoid spin-waiting when cores are oversubscribed.
+        torch.set_num_threads(int(cfg.train.threads))
     L.seed_everything(int(cfg.get("seed", 0)), workers=True, verbose=False)
     trainer = build_trainer(cfg, run_dir)
     last = run_dir / "checkpoints" / "last.ckpt"

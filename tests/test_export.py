@@ -42,3 +42,22 @@ def test_checkpoint_from_another_config_names_the_keys(oracle_checkpoint):
     cfg.model.estimator.iterations = 2
     with pytest.raises(InputError, match=r"model\.estimator\.iterations \(checkpoint 6, config 2\)"):
         load_checkpoint(ckpt, cfg)
+
+
+def test_slim_checkpoint_loads_with_the_same_outputs(oracle_checkpoint, tmp_path):
+    import torch
+
+    from holo.export import example_features
+
+    ckpt, _ = oracle_checkpoint
+    slim = tmp_path / "slim.ckpt"
+    assert main(["export", "--checkpoint", str(ckpt), "--weights", str(slim)]) == 0
+    assert slim.stat().st_size < 0.6 * ckpt.stat().st_size
+    a, _ = load_checkpoint(ckpt)
+    b, _ = load_checkpoint(slim)
+    pb, pm = example_features(a.model)
+    with torch.inference_mode():
+        ca = a.model.estimator(pb, pm)["corners"][-1]
+        cb = b.model.estimator(pb, pm)["corners"][-1]
+    assert (ca - cb).abs().max() < 0.5  # float16 weights: corners within half a map pixel
+    assert main(["export", "--checkpoint", str(ckpt)]) == 1

@@ -6,10 +6,18 @@ import argparse
 
 
 def _export(args: argparse.Namespace) -> int:
+    from holo.errors import InputError
     from holo.export import export_estimator, onnx_parity
-    from holo.train.evaluate import load_checkpoint
+    from holo.train.evaluate import load_checkpoint, slim_checkpoint
 
     module, _ = load_checkpoint(args.checkpoint)
+    if args.weights:
+        path = slim_checkpoint(args.checkpoint, args.weights)
+        print(f"wrote {path}: float16 weights and config ({path.stat().st_size / 2**20:.1f} MiB)")
+    if not args.onnx:
+        if not args.weights:
+            raise InputError("nothing to export: give --onnx OUT.onnx and/or --weights OUT.ckpt")
+        return 0
     path = export_estimator(module.model, args.onnx, opset=args.opset)
     diff = onnx_parity(module.model, path)
     print(f"wrote {path}: pose estimator (Phi_bev, Phi_map) -> corners, poses per iteration")
@@ -20,8 +28,9 @@ def _export(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("export", help="export the pose estimator to ONNX")
+    p = sub.add_parser("export", help="export the pose estimator to ONNX, or a slim inference checkpoint")
     p.add_argument("--checkpoint", required=True)
-    p.add_argument("--onnx", required=True, help="output .onnx path")
+    p.add_argument("--onnx", help="output .onnx path (the pose estimator)")
+    p.add_argument("--weights", help="also write a slim inference checkpoint (float16 weights + config)")
     p.add_argument("--opset", type=int, default=17)
     p.set_defaults(func=_export)

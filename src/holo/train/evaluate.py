@@ -54,8 +54,33 @@ def load_checkpoint(
             shown = ", ".join(f"{k} (checkpoint {a.get(k)!r}, config {b.get(k)!r})" for k in diff[:6])
             raise InputError(f"checkpoint {path} was trained with another config: {shown}")
     module = HoloModule(saved)
-    module.load_state_dict(ckpt["state_dict"])
+    module.load_state_dict(
+        {k: v.float() if v.dtype == torch.float16 else v for k, v in ckpt["state_dict"].items()}
+    )
     return module.eval(), saved
+
+
+def slim_checkpoint(src: str | Path, dst: str | Path, half: bool = True) -> Path:
+    """An inference checkpoint: weights (float16 by default: half the size) and config, no optimizer
+    state. It loads like a training checkpoint (weights are cast back to float32 on load)."""
+    ckpt = torch.load(src, map_location="cpu", weights_only=False)
+    state = {k: (v.half() if half and v.is_floating_point() else v) for k, v in ckpt["state_dict"].items()}
+    slim = {
+        "state_dict": state,
+        "hyper_parameters": ckpt["hyper_parameters"],
+        "global_step": ckpt.get("global_step"),
+        "holo_slim": True,
+    }
+    dst = Path(dst)
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=dst.parent, suffix=".ckpt")
+    os.close(fd)
+    try:
+        torch.save(slim, tmp)
+        os.replace(tmp, dst)
+    finally:
+        Path(tmp).unlink(missing_ok=True)
+    return dst
 
 
 def evaluate(

@@ -9,6 +9,7 @@ import torch
 import torch.nn.functional as F
 from omegaconf import DictConfig, OmegaConf
 
+from holo import config as holo_config
 from holo.geometry import SE2, apply_homography, relative_pose_to_homography
 from holo.models.config import grids_from_config
 
@@ -36,7 +37,9 @@ def quat_to_matrix(w: float, x: float, y: float, z: float) -> torch.Tensor:
 
 
 def load_config(name: str, **overrides) -> DictConfig:
-    cfg = OmegaConf.load(CONFIGS / name)
+    """A config of configs/ (with its ``defaults`` bases), then dotted-key overrides (new keys allowed)."""
+    cfg = holo_config.load_config(CONFIGS / name)
+    OmegaConf.set_struct(cfg, False)
     for key, value in overrides.items():
         OmegaConf.update(cfg, key, value, merge=False)
     return cfg

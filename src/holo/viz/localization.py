@@ -55,7 +55,7 @@ def localization_figure(
     ax = fig.add_subplot(gs[1, 6:12])
     tile = layers_rgb(sample["map"])
     a = 0.4 * np.clip(warped[0], 0, 1)[..., None]  # the warped BEV road, blended in blue
-    tile = tile * (1 - a) + np.array([0.2, 0.4, 1.0]) * a
+    tile = np.clip(tile * (1 - a) + np.array([0.2, 0.4, 1.0]) * a, 0.0, 1.0)
     ax.imshow(tile, interpolation="nearest")
     path_uv = np.array([map_grid.metric_to_pixel(p[0, :2].double().cpu()).numpy() for p in out["pose_tile"]])
     path_uv = np.vstack([map_grid.metric_to_pixel(torch.zeros(2, dtype=torch.float64)).numpy(), path_uv])

@@ -66,8 +66,9 @@ def build_trainer(cfg: DictConfig, run_dir: Path) -> L.Trainer:
             TQDMProgressBar(refresh_rate=int(t.get("log_every", 10))),
         ],
         logger=[
-            TensorBoardLogger(run_dir, name="tb", version=""),
-            CSVLogger(run_dir, name="csv", version=""),
+            # One log version per launch: a resumed run adds a version instead of overwriting the logs.
+            TensorBoardLogger(run_dir, name="tb"),
+            CSVLogger(run_dir, name="csv"),
         ],
         plugins=[AtomicCheckpointIO()],
     )

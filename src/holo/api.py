@@ -94,7 +94,7 @@ class Localizer:
         origin: str | tuple[float, float] | None = None,
     ) -> LocalizationResult:
         """Localize B rigs of N cameras: images [B?][N] of HxWx3 uint8 RGB (any size: they are resized
-        and cropped exactly as in evaluation), intrinsics [B?, N, 3, 3] of those images, camera -> ego
+        and cropped exactly as in evaluation; smaller than the network input warns), intrinsics [B?, N, 3, 3] of those images, camera -> ego
         rotation [B?, N, 3, 3] and translation [B?, N, 3], prior [B?, 3] (x, y, yaw) in the map frame."""
         n = self.n_cameras
         k = self._check("intrinsics", intrinsics, (n, 3, 3))
@@ -123,6 +123,12 @@ class Localizer:
             for img in images[i]:
                 if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
                     raise InputError(f"images must be HxWx3 uint8 RGB arrays, got {img.shape} {img.dtype}")
+                if img.shape[0] < self.image_size[0] or img.shape[1] < self.image_size[1]:
+                    warnings.warn(
+                        f"image of {img.shape[1]}x{img.shape[0]} px is smaller than the network input "
+                        f"{self.image_size[1]}x{self.image_size[0]}: it is upsampled",
+                        stacklevel=2,
+                    )
                 affine = sample_transform(img.shape[:2], self.image_size, AugmentConfig(), None)
                 net_imgs.append(to_network_image(img, affine, self.image_size))
                 r, t = post_transform(affine)

@@ -161,3 +161,17 @@ def test_bad_input(synth_root, tmp_path):
     (broken / "holo" / "sdmap").rename(broken / "holo" / "sdmap-gone")
     with pytest.raises(InputError, match="no OSM coverage"):
         build_dataset(synth_config(broken), "val", train=False)[0]
+
+
+def test_data_show_writes_the_figure(synth_root, tmp_path, capsys):
+    from omegaconf import OmegaConf
+
+    from holo.cli.main import main
+
+    cfg_path = tmp_path / "cfg.yaml"
+    OmegaConf.save(synth_config(synth_root), cfg_path)
+    out = tmp_path / "show.png"
+    assert main(["data", "show", str(cfg_path), "--index", "2", "--out", str(out), "data.noise_m=40"]) == 0
+    assert out.stat().st_size > 20_000 and "ground truth in the tile frame" in capsys.readouterr().out
+    assert main(["data", "show", str(cfg_path), "--index", "999"]) == 1
+    assert "out of range" in capsys.readouterr().err

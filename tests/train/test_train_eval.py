@@ -12,10 +12,10 @@ from holo_testing import synth_config
 
 TRAIN = {
     "batch_size": 2,
-    "steps": 8,
+    "steps": 20,
     "num_workers": 0,
-    "val_every": 4,
-    "ckpt_every": 4,
+    "val_every": 10,
+    "ckpt_every": 10,
     "log_every": 2,
     "limit_val_batches": 2,
     "accelerator": "cpu",
@@ -45,8 +45,8 @@ def trained(synth_root, tmp_path_factory):
 def test_training_writes_checkpoints_and_logs(trained):
     _, run = trained
     ckpts = sorted(p.name for p in (run / "checkpoints").glob("*.ckpt"))
-    assert "last.ckpt" in ckpts and "step0000004.ckpt" in ckpts and "step0000008.ckpt" in ckpts
-    assert torch.load(run / "checkpoints" / "last.ckpt", weights_only=False)["global_step"] == 8
+    assert "last.ckpt" in ckpts and "step0000010.ckpt" in ckpts and "step0000020.ckpt" in ckpts
+    assert torch.load(run / "checkpoints" / "last.ckpt", weights_only=False)["global_step"] == 20
     metrics = (run / "csv" / "version_0" / "metrics.csv").read_text()
     assert "train/loss" in metrics and "val/R@5m" in metrics and "train/pos_err_m/5" in metrics
     assert any((run / "tb").iterdir())
@@ -189,3 +189,14 @@ def test_nan_loss_stops_with_step_and_batch_and_keeps_last_good_checkpoint(synth
         train(cfg, tmp_path / "nan")
     last = torch.load(tmp_path / "nan" / "checkpoints" / "last.ckpt", weights_only=False)
     assert last["global_step"] == 2
+
+
+def test_eval_robustness_settings(trained, tmp_path):
+    """--noise-m 40 and --bev-mpp (cross-resolution) evaluate the same checkpoint under other settings."""
+    cfg_path, run = trained
+    ckpt = str(run / "checkpoints" / "last.ckpt")
+    out = tmp_path / "r.json"
+    assert main(["eval", str(cfg_path), "--checkpoint", ckpt, "--noise-m", "40", "--bev-mpp", "1.0", "--limit", "4",
+                 "--json", str(out)]) == 0
+    assert json.loads(out.read_text())["n"] == 4
+    assert main(["eval", str(cfg_path), "--checkpoint", ckpt, "model.estimator.iterations=2"]) == 1

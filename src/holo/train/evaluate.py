@@ -20,8 +20,10 @@ from holo.errors import InputError
 from holo.metrics import format_table
 from holo.train.module import EvalAccumulator, HoloModule
 
-#: Config sections that must match between a checkpoint and the evaluation config.
-ARCH_SECTIONS = ("model", "grid")
+#: Config sections that must match between a checkpoint and the evaluation config. The grids and data
+#: settings may differ (e.g. the BEV resolution of the cross-resolution table): the weights do not
+#: depend on them, the homography does.
+ARCH_SECTIONS = ("model",)
 
 
 def _flatten(d: dict, prefix: str = "") -> dict:
@@ -37,7 +39,8 @@ def _flatten(d: dict, prefix: str = "") -> dict:
 def load_checkpoint(
     path: str | Path, cfg: DictConfig | None = None, map_location: str = "cpu"
 ) -> tuple[HoloModule, DictConfig]:
-    """Load a training checkpoint; with ``cfg``, refuse one whose architecture differs, naming the keys."""
+    """Load a checkpoint. With ``cfg``: refuse one whose ``model`` section differs (naming the keys) and
+    build it for ``cfg``'s grids and data settings."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"checkpoint {path} does not exist")
@@ -53,10 +56,16 @@ def load_checkpoint(
         if diff:
             shown = ", ".join(f"{k} (checkpoint {a.get(k)!r}, config {b.get(k)!r})" for k in diff[:6])
             raise InputError(f"checkpoint {path} was trained with another config: {shown}")
+        saved = OmegaConf.merge(saved, {"grid": cfg.grid, "data": cfg.data})
     module = HoloModule(saved)
-    module.load_state_dict(
-        {k: v.float() if v.dtype == torch.float16 else v for k, v in ckpt["state_dict"].items()}
-    )
+    try:
+        module.load_state_dict(
+            {k: v.float() if v.dtype == torch.float16 else v for k, v in ckpt["state_dict"].items()}
+        )
+    except RuntimeError as exc:
+        raise InputError(
+            f"checkpoint {path} does not fit this configuration: {str(exc).splitlines()[0]}"
+        ) from exc
     return module.eval(), saved
 
 

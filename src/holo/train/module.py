@@ -98,6 +98,16 @@ class HoloModule(L.LightningModule):
             self.log("train/skipped", float(batch["n_skipped"]), reduce_fx="sum", batch_size=bs)
         return total
 
+    def on_train_epoch_end(self) -> None:
+        # Samples dropped by data.on_error=skip, summarised once per epoch (this process's loader).
+        dm = getattr(self.trainer, "datamodule", None)
+        skipped = getattr(getattr(dm, "train_set", None), "skipped", [])
+        if skipped:
+            print(
+                f"epoch {self.current_epoch}: skipped {len(skipped)} unreadable samples, e.g. {skipped[:3]}"
+            )
+            skipped.clear()
+
     def validation_step(self, batch: dict, batch_idx: int) -> None:
         if "pose_gt" not in batch:
             return

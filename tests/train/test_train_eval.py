@@ -191,12 +191,30 @@ def test_nan_loss_stops_with_step_and_batch_and_keeps_last_good_checkpoint(synth
     assert last["global_step"] == 2
 
 
-def test_eval_robustness_settings(trained, tmp_path):
-    """--noise-m 40 and --bev-mpp (cross-resolution) evaluate the same checkpoint under other settings."""
+def test_eval_robustness_settings(trained, tmp_path, capsys):
+    """--noise-m 40 evaluates the same checkpoint with larger prior noise; --bev-mpp changes the BEV grid,
+    which needs a model trained for it (the decoder depth follows the grid size), said clearly."""
     cfg_path, run = trained
     ckpt = str(run / "checkpoints" / "last.ckpt")
     out = tmp_path / "r.json"
-    assert main(["eval", str(cfg_path), "--checkpoint", ckpt, "--noise-m", "40", "--bev-mpp", "1.0", "--limit", "4",
-                 "--json", str(out)]) == 0
+    assert (
+        main(
+            [
+                "eval",
+                str(cfg_path),
+                "--checkpoint",
+                ckpt,
+                "--noise-m",
+                "40",
+                "--limit",
+                "4",
+                "--json",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert json.loads(out.read_text())["n"] == 4
+    assert main(["eval", str(cfg_path), "--checkpoint", ckpt, "--bev-mpp", "1.0"]) == 1
+    assert "train a model for this grid" in capsys.readouterr().err
     assert main(["eval", str(cfg_path), "--checkpoint", ckpt, "model.estimator.iterations=2"]) == 1

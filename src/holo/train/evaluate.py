@@ -64,7 +64,8 @@ def load_checkpoint(
         )
     except RuntimeError as exc:
         raise InputError(
-            f"checkpoint {path} does not fit this configuration: {str(exc).splitlines()[0]}"
+            f"checkpoint {path} does not fit this configuration (the pose decoder's depth follows the BEV grid "
+            "size in pixels): train a model for this grid, e.g. holo train CONFIG grid.bev.mpp=..."
         ) from exc
     return module.eval(), saved
 

@@ -137,7 +137,7 @@ class HoloModule(L.LightningModule):
             opt,
             max_lr=float(t.lr),
             total_steps=int(t.steps),
-            pct_start=float(t.get("pct_start", 0.05)),
+            pct_start=max(float(t.get("pct_start", 0.05)), 2.0 / int(t.steps)),  # >= 1 warm-up step
             anneal_strategy=str(t.get("anneal_strategy", "linear")),
         )
         return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}

@@ -23,9 +23,9 @@ import torch
 from omegaconf import OmegaConf
 from torch.utils.flop_counter import FlopCounterMode, register_flop_formula, sdpa_flop_count
 
+from holo.config import grids
 from holo.geometry import SE2, relative_pose_to_homography
 from holo.models import build_model
-from holo.models.config import grids_from_config
 
 ROOT = Path(__file__).resolve().parents[1]
 #: The paper's marginal cost of one more HOLO iteration (Table "performance comparison").
@@ -53,7 +53,7 @@ def machine() -> str:
 
 def dummy_batch(cfg) -> dict[str, torch.Tensor]:
     """A batch of one with a plausible forward-looking rig: costs do not depend on the values."""
-    bev, map_grid = grids_from_config(cfg)
+    bev, map_grid = grids(cfg)
     h, w = cfg.data.image_size
     n = int(cfg.data.n_cameras)
     k = torch.tensor([[0.5 * w, 0, w / 2], [0, 0.5 * w, h / 2], [0, 0, 1]])

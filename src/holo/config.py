@@ -66,8 +66,14 @@ def load_config(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -
 
 
 def grids(cfg: DictConfig) -> tuple[GridSpec, GridSpec]:
-    """The BEV grid and the map-tile grid of a config (``grid.bev`` / ``grid.map``)."""
-    b, m = cfg.grid.bev, cfg.grid.map
-    return GridSpec.from_extent(b.height_m, b.width_m, b.mpp), GridSpec.from_extent(
-        m.height_m, m.width_m, m.mpp
-    )
+    """(BEV grid, map grid) from ``grid.bev`` and ``grid.map`` ({height_m, width_m, mpp})."""
+    out = []
+    for name in ("bev", "map"):
+        g = OmegaConf.select(cfg, f"grid.{name}", throw_on_missing=False)
+        if g is None:
+            raise InputError(f"config field 'grid.{name}' is missing")
+        try:
+            out.append(GridSpec.from_extent(float(g.height_m), float(g.width_m), float(g.mpp)))
+        except (ValueError, AttributeError, TypeError) as exc:
+            raise InputError(f"config field 'grid.{name}' is invalid: {exc}") from exc
+    return out[0], out[1]

@@ -10,8 +10,8 @@ import torch.nn.functional as F
 from omegaconf import DictConfig, OmegaConf
 
 from holo import config as holo_config
+from holo.config import grids
 from holo.geometry import SE2, apply_homography, relative_pose_to_homography
-from holo.models.config import grids_from_config
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
@@ -56,7 +56,7 @@ def make_batch(
 ) -> dict[str, torch.Tensor]:
     """A batch in the model contract; with ``exact_warp`` the BEV target is the map warped by H_gt."""
     gen = torch.Generator().manual_seed(seed)
-    bev, map_grid = grids_from_config(cfg)
+    bev, map_grid = grids(cfg)
     h_img, w_img = cfg.data.image_size
     n_cam = int(cfg.data.n_cameras)
     rot = torch.stack([quat_to_matrix(*RIG[i % 6][1]) for i in range(n_cam)])

@@ -6,10 +6,10 @@ import torch
 from efficientnet_pytorch import EfficientNet
 from model_batches import CONFIGS, load_config, make_batch
 
+from holo.config import grids
 from holo.errors import InputError
 from holo.geometry import dlt
 from holo.models import build_loss, build_model
-from holo.models.config import grids_from_config
 
 ALL_CONFIGS = sorted(p.name for p in CONFIGS.glob("*.yaml"))
 #: A small HOLO-CA on the CPU grids, two warped iterations.
@@ -26,7 +26,7 @@ NON_SQUARE = {
 
 
 def check_outputs(cfg, out, b: int) -> None:
-    bev, map_grid = grids_from_config(cfg)
+    bev, map_grid = grids(cfg)
     n = int(cfg.model.estimator.iterations)
     for key, shape in (
         ("pose_tile", (b, 3)),
@@ -54,7 +54,7 @@ def test_every_config_builds_and_follows_the_output_contract(name):
 
 def test_paper_config_has_the_paper_sizes():
     cfg = load_config("holo_nuscenes.yaml")
-    bev, map_grid = grids_from_config(cfg)
+    bev, map_grid = grids(cfg)
     assert (bev.height, bev.width, bev.mpp, map_grid.height, map_grid.width, map_grid.mpp) == (
         256,
         256,
@@ -116,7 +116,7 @@ def test_bf16_autocast_keeps_the_dlt_and_poses_in_float32(extra):
         out = model(batch)
         total, _ = build_loss(cfg)(out, batch)
     assert out["bev_logits"].dtype == torch.bfloat16  # the networks did run in bf16
-    bev, _ = grids_from_config(cfg)
+    bev, _ = grids(cfg)
     for h, corners, pose in zip(out["homography"], out["corners"], out["pose_tile"], strict=True):
         assert h.dtype == corners.dtype == pose.dtype == torch.float32
         ref = dlt(bev.corners_px().expand_as(corners), corners.detach()).h

@@ -13,10 +13,11 @@ import torch
 from omegaconf import DictConfig
 from torch import nn
 
+from holo.config import grids
 from holo.errors import InputError
 from holo.geometry import GridSpec
 from holo.models.bev import BEVPerception
-from holo.models.config import grids_from_config, require
+from holo.models.config import require
 from holo.models.estimator import CorrelationEstimator
 from holo.models.holo_ca import CrossAttentionEstimator
 from holo.models.map_encoder import MapEncoder
@@ -71,7 +72,7 @@ class HOLO(nn.Module):
 
 def build_model(cfg: DictConfig) -> nn.Module:
     """The model described by ``cfg`` (sections ``grid``, ``data``, ``model``)."""
-    bev_grid, map_grid = grids_from_config(cfg)
+    bev_grid, map_grid = grids(cfg)
     m = require(cfg, "model")
     name = m.get("name", "holo")
     if name not in MODEL_NAMES:

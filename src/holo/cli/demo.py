@@ -1,61 +1,110 @@
-"""``holo demo``: the most complete end-to-end run holo can do on a fresh machine."""
+"""``holo demo``: holo's main job on an embedded default, on a fresh machine.
+
+Builds a small synthetic dataset from the bundled real OSM extract of central Helsinki (or reuses the
+one cached by an earlier run), loads the checkpoint that ships with holo, localizes every sample with
+priors ±30 m / ±30° off, prints the paper's table and writes qualitative figures.
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
+import time
+from pathlib import Path
 
-import torch
+from omegaconf import OmegaConf
 
-from holo.geometry import (
-    SE2,
-    GridSpec,
-    displacement_to_homography,
-    homography_to_displacement,
-    homography_to_pose,
-    pose_to_homography,
-)
-from holo.metrics import LocalizationMetrics, format_table
+from holo.errors import InputError
+
+ROOT = Path(__file__).resolve().parents[3]
+SHIPPED_CHECKPOINT = ROOT / "checkpoints" / "holo_synth_helsinki.ckpt"
+BUNDLED_OSM = ROOT / "tests" / "data" / "helsinki.osm.pbf"
+#: The demo's drives: another seed than the training data's (seed 1), so they are unseen scenes.
+DEMO_SEED = 1000
 
 
-def corner_noise_study(n: int, sigmas_px: tuple[float, ...], seed: int = 0) -> dict[str, dict]:
-    """How a given 4-corner error (pixels, on the map tile) turns into pose error through DLT + pose-from-H.
+def demo_dataset(root: Path, scenes: int, image_size: tuple[int, int], duration_s: float) -> Path:
+    """The demo dataroot, generated once (same seed and settings -> same dataset) and then reused."""
+    from holo.synth.generate import SynthConfig, generate
+    from holo.synth.sources import from_osm
+    from holo.synth.trajectory import DriveConfig
 
-    Priors are drawn as in the paper (±30 m, ±30°); the exact GT homography is perturbed by Gaussian
-    corner noise and the pose is recovered exactly as the network's head does it.
-    """
-    g = torch.Generator().manual_seed(seed)
-    bev, tile_grid = GridSpec(256, 256, 0.25), GridSpec(256, 256, 0.5)
-    gt = SE2(
-        torch.cat([torch.rand(n, 2, generator=g) * 2000 - 1000, torch.rand(n, 1, generator=g) * 6.28], 1)
+    stamp = {
+        "seed": DEMO_SEED,
+        "scenes": scenes,
+        "image_size": list(image_size),
+        "duration_s": duration_s,
+        "osm": BUNDLED_OSM.name,
+    }
+    marker = root / "holo" / "demo.json"
+    if marker.is_file() and json.loads(marker.read_text()) == stamp:
+        print(f"[1/4] dataset: reusing {root}")
+        return root
+    print(f"[1/4] dataset: rendering {scenes} scenes of synthetic Helsinki into {root} (once)")
+    src = from_osm(BUNDLED_OSM, DEMO_SEED)
+    cfg = SynthConfig(
+        scenes=scenes, seed=DEMO_SEED, image_size=image_size, drive=DriveConfig(duration_s=duration_s)
     )
-    noise = torch.cat(
-        [torch.rand(n, 2, generator=g) * 60 - 30, torch.deg2rad(torch.rand(n, 1, generator=g) * 60 - 30)], 1
-    )
-    prior = gt.compose(SE2(noise))
-    src = bev.corners_px(torch.float64)
-    disp = homography_to_displacement(
-        pose_to_homography(gt.to(torch.float64), prior.to(torch.float64), bev, tile_grid), src
-    )
-    rows = {}
-    for sigma in sigmas_px:
-        res = displacement_to_homography(
-            disp + sigma * torch.randn(disp.shape, generator=g, dtype=torch.float64), src, dtype=torch.float64
-        )
-        est = homography_to_pose(res.h.double(), prior.to(torch.float64), bev, tile_grid)
-        m = LocalizationMetrics()
-        m.update(est.data[res.valid], gt.data[res.valid])
-        rows[f"corner noise {sigma:g} px"] = m.compute()
-    return rows
+    generate(root, src.world, src.origin, src.location, cfg, overwrite=True, world_info=src.info)
+    marker.write_text(json.dumps(stamp))
+    return root
 
 
 def run(args: argparse.Namespace) -> int:
-    print("holo demo: pose recovery from noisy 4-corner homographies (BEV 64 m @ 0.25, map 128 m @ 0.5)")
-    rows = corner_noise_study(args.samples, (0.0, 0.5, 1.0, 2.0, 4.0))
-    print(format_table(rows, title=f"{args.samples} random poses, priors ±30 m / ±30°"))
+    from holo.train.evaluate import evaluate, load_checkpoint, report_text, write_json
+
+    t0 = time.perf_counter()
+    ckpt = Path(args.checkpoint)
+    if not ckpt.is_file():
+        raise InputError(f"checkpoint {ckpt} not found (the shipped one is {SHIPPED_CHECKPOINT})")
+    out = Path(args.out)
+    root = demo_dataset(Path(args.data), args.scenes, (352, 198), args.duration)
+    print(f"[2/4] model: {ckpt}")
+    _, cfg = load_checkpoint(ckpt)
+    OmegaConf.update(cfg, "data.dataroot", str(root))
+    OmegaConf.update(cfg, "data.cache_dir", None)
+    print(
+        f"[3/4] localizing the samples of {root} (priors ±{cfg.data.noise_m:g} m, ±{cfg.data.noise_deg:g}°)"
+    )
+    report = evaluate(cfg, ckpt, split="all", limit=args.limit)
+    print(report_text(report, name="HOLO (shipped)"))
+    write_json(report, out / "metrics.json")
+    print(f"[4/4] figures -> {out}")
+    from holo.cli.main import main as holo_main
+
+    n = report["n"]
+    for i in range(min(args.figures, n)):
+        index = str(i * max(1, n // max(args.figures, 1)))
+        holo_main(
+            [
+                "localize",
+                "--checkpoint",
+                str(ckpt),
+                "--data",
+                str(root),
+                "--split",
+                "all",
+                "--sample",
+                index,
+                "--out",
+                str(out / f"localization_{int(index):03d}.png"),
+            ]
+        )
+    print(
+        f"done in {time.perf_counter() - t0:.0f} s: {out / 'metrics.json'} and {args.figures} figures in {out}"
+    )
     return 0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("demo", help="run holo end to end on bundled data")
-    p.add_argument("--samples", type=int, default=2000, help="number of random poses")
+    p = sub.add_parser("demo", help="localize synthetic Helsinki with the shipped model")
+    p.add_argument("--checkpoint", default=str(SHIPPED_CHECKPOINT))
+    p.add_argument(
+        "--data", default=str(ROOT / "data" / "demo-helsinki"), help="where the demo dataset is cached"
+    )
+    p.add_argument("--scenes", type=int, default=1)
+    p.add_argument("--duration", type=float, default=20.0, help="seconds of driving per scene")
+    p.add_argument("--limit", type=int, help="localize only the first N samples")
+    p.add_argument("--figures", type=int, default=3)
+    p.add_argument("--out", default=str(ROOT / "outputs" / "demo"))
     p.set_defaults(func=run)

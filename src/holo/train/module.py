@@ -5,9 +5,11 @@ from __future__ import annotations
 import math
 
 import lightning as L
+import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from holo.api import confidence_from_iterates
 from holo.errors import HoloError
 from holo.geometry import SE2
 from holo.metrics import IoUAccumulator, LocalizationMetrics
@@ -30,14 +32,27 @@ class EvalAccumulator:
         self.per_iteration: list[LocalizationMetrics] = []
         self.bev_iou = IoUAccumulator(("road", "building"))
         self.map_iou = IoUAccumulator(("road", "building"))
+        self.confidence: list[np.ndarray] = []
 
     def update(self, out: dict, batch: dict) -> None:
         if not self.per_iteration:
             self.per_iteration = [LocalizationMetrics() for _ in out["pose_tile"]]
-        for acc, pose in zip(self.per_iteration, out["pose_tile"], strict=True):
-            acc.update(world_poses(batch["pose_prior"], pose.detach()), batch["pose_gt"])
+        world = [world_poses(batch["pose_prior"], pose.detach()) for pose in out["pose_tile"]]
+        for acc, pose in zip(self.per_iteration, world, strict=True):
+            acc.update(pose, batch["pose_gt"])
+        self.confidence.append(confidence_from_iterates(torch.stack(world, 1).cpu().numpy()))
         self.bev_iou.update(torch.sigmoid(out["bev_logits"].float()), batch["bev_target"])
         self.map_iou.update(torch.sigmoid(out["map_logits"].float()), batch["map_target"])
+
+    def _confidence_correlation(self) -> float:
+        """Spearman rank correlation of the confidence with the final position error (negative: useful)."""
+        from scipy.stats import spearmanr
+
+        conf = np.concatenate(self.confidence) if self.confidence else np.zeros(0)
+        err = self.per_iteration[-1]._cat("position_m") if self.per_iteration else np.zeros(0)
+        if len(conf) < 3 or len(conf) != len(err) or not np.isfinite(conf).all():
+            return float("nan")
+        return float(spearmanr(conf, err).statistic)
 
     def merged(self) -> EvalAccumulator:
         """Samples and counts of all processes (torch.distributed), or this one alone."""
@@ -45,6 +60,9 @@ class EvalAccumulator:
             return self
         m = EvalAccumulator()
         m.per_iteration = [acc.sync() for acc in self.per_iteration]
+        gathered: list = [None] * torch.distributed.get_world_size()
+        torch.distributed.all_gather_object(gathered, self.confidence)
+        m.confidence = [c for part in gathered for c in part]
         for mine, theirs in ((self.bev_iou, m.bev_iou), (self.map_iou, m.map_iou)):
             counts = torch.tensor([mine.intersection, mine.union], dtype=torch.float64)
             torch.distributed.all_reduce(counts)
@@ -57,6 +75,7 @@ class EvalAccumulator:
         final = dict(per_it[-1]) if per_it else {"n": 0}
         bev, mp = self.bev_iou.compute(), self.map_iou.compute()
         final["per_iteration"] = per_it
+        final["confidence_vs_error"] = self._confidence_correlation()
         final["iou"] = {
             "bev_road": bev["road"],
             "bev_building": bev["building"],

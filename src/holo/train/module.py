@@ -107,7 +107,7 @@ class HoloModule(L.LightningModule):
         total, terms = self.loss(out, batch)
         if not torch.isfinite(total):
             raise NonFiniteLossError(
-                f"non-finite loss {float(total)} at global step {self.global_step} (batch {batch_idx}, samples "
+                f"non-finite loss {float(total.detach())} at global step {self.global_step} (batch {batch_idx}, samples "
                 f"{list(batch.get('token', []))}); terms: { {k: float(v) for k, v in terms.items()} }"
             )
         bs = batch["pose_gt"].shape[0]

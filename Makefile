@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 PYTEST_ARGS ?=
 
-.PHONY: demo test test-all lint bench clean install
+.PHONY: demo test test-fast lint bench clean install
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -18,14 +18,15 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/holo demo
 
-# The default suite skips tests marked slow (multi-process DDP, long overfitting runs): `make test-all`.
+# The whole suite (about 4 minutes on 2 idle cores); `make test-fast` skips the tests marked slow
+# (2-process DDP, overfitting one batch, subprocess and real-extract renders).
 test: $(STAMP)
 	$(PY) -m ruff check src tests benchmarks
-	$(PY) -m pytest -q -m "not slow" $(PYTEST_ARGS)
-
-test-all: $(STAMP)
-	$(PY) -m ruff check src tests benchmarks
 	$(PY) -m pytest -q $(PYTEST_ARGS)
+
+test-fast: $(STAMP)
+	$(PY) -m ruff check src tests benchmarks
+	$(PY) -m pytest -q -m "not slow" $(PYTEST_ARGS)
 
 lint: $(STAMP)
 	$(PY) -m ruff check src tests benchmarks

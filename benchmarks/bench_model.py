@@ -23,8 +23,7 @@ import torch
 from omegaconf import OmegaConf
 from torch.utils.flop_counter import FlopCounterMode, register_flop_formula, sdpa_flop_count
 
-from holo.config import grids
-from holo.geometry import SE2, relative_pose_to_homography
+from holo.bench import synthetic_batch
 from holo.models import build_model
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -52,33 +51,8 @@ def machine() -> str:
 
 
 def dummy_batch(cfg) -> dict[str, torch.Tensor]:
-    """A batch of one with a plausible forward-looking rig: costs do not depend on the values."""
-    bev, map_grid = grids(cfg)
-    h, w = cfg.data.image_size
-    n = int(cfg.data.n_cameras)
-    k = torch.tensor([[0.5 * w, 0, w / 2], [0, 0.5 * w, h / 2], [0, 0, 1]])
-    cam_to_ego = torch.tensor([[0.0, 0, 1], [-1, 0, 0], [0, -1, 0]])
-    yaw = torch.arange(n) * (2 * torch.pi / n)
-    rz = torch.zeros(n, 3, 3)
-    rz[:, 0, 0], rz[:, 0, 1], rz[:, 1, 0], rz[:, 1, 1], rz[:, 2, 2] = (
-        yaw.cos(),
-        -yaw.sin(),
-        yaw.sin(),
-        yaw.cos(),
-        1,
-    )
-    rel = SE2(torch.tensor([[3.0, -2.0, 0.1]], dtype=torch.float64))
-    return {
-        "images": torch.randn(1, n, 3, h, w),
-        "intrinsics": k.expand(1, n, 3, 3),
-        "sensor2ego_rot": (rz @ cam_to_ego)[None],
-        "sensor2ego_trans": torch.tensor([1.0, 0.0, 1.5]).expand(1, n, 3),
-        "post_rot": torch.eye(3).expand(1, n, 3, 3),
-        "post_trans": torch.zeros(1, n, 3),
-        "map": (torch.rand(1, 2, map_grid.height, map_grid.width) > 0.8).float(),
-        "bev_target": (torch.rand(1, 2, bev.height, bev.width) > 0.8).float(),
-        "H_gt": relative_pose_to_homography(rel, bev, map_grid).float(),
-    }
+    """A batch of one with a ring of cameras (``holo.bench.synthetic_batch``): costs do not depend on values."""
+    return synthetic_batch(cfg, torch.device("cpu"))
 
 
 def count_flops(model: torch.nn.Module, batch: dict[str, torch.Tensor]) -> tuple[int, int]:

@@ -10,13 +10,13 @@ folder first. The map rasters are built before timing (they are built once per l
 from __future__ import annotations
 
 import argparse
-import platform
 import tempfile
 import time
 from pathlib import Path
 
 from omegaconf import OmegaConf
 
+from holo.bench import machine_description
 from holo.config import load_config
 from holo.data.datamodule import build_dataset
 
@@ -47,7 +47,7 @@ def main() -> None:
         for i in range(n):
             ds[i]
         rate = n / (time.perf_counter() - t)
-    print(f"machine: {platform.processor() or platform.machine()}, one worker (one process)")
+    print(f"machine: {machine_description()}, one worker (one process)")
     print(
         f"{n} training samples (5 cameras 128x352, map 256x256, BEV 256x256): {rate:.1f} samples/s per worker"
     )

@@ -13,8 +13,6 @@ attention kernel gets the formula torch uses for its CUDA attention kernels.
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import statistics
 import time
 from pathlib import Path
@@ -23,7 +21,7 @@ import torch
 from omegaconf import OmegaConf
 from torch.utils.flop_counter import FlopCounterMode, register_flop_formula, sdpa_flop_count
 
-from holo.bench import synthetic_batch
+from holo.bench import machine_description, synthetic_batch
 from holo.models import build_model
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -35,19 +33,6 @@ PAPER_GFLOPS_PER_ITERATION = 0.98
 def _cpu_sdpa_flops(query_shape, key_shape, value_shape, *args, out_shape=None, **kwargs) -> int:
     """torch counts the CUDA attention kernels only; the CPU one does the same two matrix products."""
     return sdpa_flop_count(query_shape, key_shape, value_shape)
-
-
-def machine() -> str:
-    """CPU model, core count and current load (latency on a shared machine is only indicative)."""
-    name = platform.processor() or platform.machine()
-    cpuinfo = Path("/proc/cpuinfo")
-    if cpuinfo.exists():
-        for line in cpuinfo.read_text().splitlines():
-            if line.startswith("model name"):
-                name = line.split(":", 1)[1].strip()
-                break
-    load = f", load average {os.getloadavg()[0]:.1f}" if hasattr(os, "getloadavg") else ""
-    return f"{name}, {os.cpu_count()} cores{load}"
 
 
 def dummy_batch(cfg) -> dict[str, torch.Tensor]:
@@ -108,7 +93,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     print(
-        f"machine: {platform.processor() or platform.machine()}, {torch.get_num_threads()} torch threads, torch {torch.__version__}"
+        f"machine: {machine_description()}, {torch.get_num_threads()} torch threads, torch {torch.__version__}"
     )
 
     cfg = OmegaConf.load(args.config)

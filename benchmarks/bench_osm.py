@@ -6,8 +6,6 @@ Run: .venv/bin/python benchmarks/bench_osm.py [--osm tests/data/helsinki.osm.pbf
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import tempfile
 import time
 from pathlib import Path
@@ -15,22 +13,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from holo.bench import machine_description
 from holo.geometry import GridSpec
 from holo.osm import CityRaster, rasterize_tile, read_osm
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{cpu}, {len(os.sched_getaffinity(0))} usable cores, load average {os.getloadavg()[0]:.1f}"
 
 
 def timed(fn, *args, **kwargs):
@@ -47,7 +34,7 @@ def main() -> None:
     p.add_argument("--threads", type=int, default=1, help="cv2 threads (1 = the one-core figure)")
     args = p.parse_args()
     cv2.setNumThreads(args.threads)
-    print(f"machine: {machine()}; cv2 threads {args.threads}")
+    print(f"machine: {machine_description()}; cv2 threads {args.threads}")
 
     osm, t_read = timed(read_osm, args.osm, args.origin, progress=False)
     print(

@@ -6,8 +6,6 @@ Run: .venv/bin/python benchmarks/bench_synth.py [--size 800x450] [--samples 10] 
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import tempfile
 import time
 from dataclasses import replace
@@ -15,24 +13,13 @@ from pathlib import Path
 
 import numpy as np
 
+from holo.bench import machine_description
 from holo.synth.generate import SynthConfig, generate
 from holo.synth.lighting import CONDITIONS, sample_lighting
 from holo.synth.render import Renderer, ground_raster
 from holo.synth.rig import nuscenes_rig
 from holo.synth.sources import from_osm, procedural
 from holo.synth.trajectory import DriveConfig, drive
-
-
-def machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{cpu}, {len(os.sched_getaffinity(0))} usable cores, numpy threads as configured"
 
 
 def bench_world(name: str, make) -> object:
@@ -93,7 +80,7 @@ def main() -> None:
     ap.add_argument("--osm", default="tests/data/helsinki.osm.pbf")
     a = ap.parse_args()
     size = tuple(int(v) for v in a.size.lower().split("x"))
-    print(f"machine: {machine()}; load average {os.getloadavg()[0]:.2f}")
+    print(f"machine: {machine_description()}")
     worlds = [("procedural", lambda: procedural(0))]
     if Path(a.osm).is_file():
         worlds.append((Path(a.osm).name, lambda: from_osm(a.osm, 0)))

@@ -8,10 +8,12 @@ the difference between the largest and smallest iteration counts asked for, per 
 
 from __future__ import annotations
 
+import os
 import platform
 import statistics
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import torch
 from omegaconf import DictConfig, OmegaConf
@@ -146,10 +148,24 @@ def run_benchmark(
     return result
 
 
+def machine_description() -> str:
+    """CPU model, usable cores and current load: latency on a shared machine is only indicative."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    load = f", load average {os.getloadavg()[0]:.1f}" if hasattr(os, "getloadavg") else ""
+    return f"{cpu}, {len(os.sched_getaffinity(0))} usable cores{load}"
+
+
 def _device_name(dev: torch.device) -> str:
     if dev.type == "cuda":
         return torch.cuda.get_device_name(dev)
-    return f"{platform.processor() or platform.machine()} CPU"
+    return machine_description()
 
 
 def format_benchmark(result: dict) -> str:

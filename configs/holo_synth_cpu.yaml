@@ -50,6 +50,7 @@ loss:
   gamma: 0.85
   pos_weight: 2.13
   translation_norm: squared
+  semantic_terms: [bev, map]  # BCE terms in the loss (the paper's loss ablation drops map, then both)
 
 train:
   batch_size: 4

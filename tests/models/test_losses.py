@@ -67,3 +67,19 @@ def test_build_loss_reads_the_paper_weights_and_names_missing_fields():
         build_loss(load_config("holo_nuscenes.yaml", loss=None))
     with pytest.raises(InputError, match="translation_norm"):
         build_loss(load_config("holo_nuscenes.yaml", **{"loss.translation_norm": "cubic"}))
+
+
+def test_semantic_terms_select_which_bce_counts_but_both_are_logged():
+    gt = torch.zeros(2, 3)
+    out, batch = outputs([gt.clone()]), targets(gt)
+    full, terms = HoloLoss(lambda_sem=10.0)(out, batch)
+    bev_only, terms_bev = HoloLoss(lambda_sem=10.0, semantic_terms=("bev",))(out, batch)
+    none, _ = HoloLoss(lambda_sem=10.0, semantic_terms=())(out, batch)
+    torch.testing.assert_close(bev_only, 10.0 * terms["bce_bev"])
+    torch.testing.assert_close(full - bev_only, 10.0 * terms["bce_map"])
+    assert none == 0 and terms_bev["bce_map"] == terms["bce_map"]
+    assert build_loss(load_config("holo_nuscenes.yaml")).semantic_terms == ("bev", "map")
+    cfg = load_config("holo_nuscenes.yaml", **{"loss.semantic_terms": ["bev"]})
+    assert build_loss(cfg).semantic_terms == ("bev",)
+    with pytest.raises(InputError, match="semantic_terms"):
+        build_loss(load_config("holo_nuscenes.yaml", **{"loss.semantic_terms": ["lidar"]}))

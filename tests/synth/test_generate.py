@@ -184,3 +184,38 @@ def test_sigterm_leaves_no_dataset(tmp_path):
     proc.send_signal(signal.SIGTERM)
     assert proc.wait(timeout=60) == 128 + signal.SIGTERM
     assert list(tmp_path.iterdir()) == []
+
+
+def test_val_area_keeps_train_and_val_drives_apart(tmp_path):
+    src = procedural(4, SMALL_CITY)
+    cfg = small_config(
+        scenes=3, seed=2, image_size=(96, 54), traffic_per_scene=0, val_area=0.4, area_gap_m=40.0
+    )
+    areas = gen_mod.split_areas(src.world, cfg)
+    assert areas["val"].bounds[1] - areas["train"].bounds[3] == pytest.approx(40.0)
+    root = generate(tmp_path / "ds", src.world, src.origin, src.location, cfg, progress=False)
+    meta = json.loads((root / "holo" / "meta.json").read_text())
+    assert meta["areas"]["val"] == pytest.approx(list(areas["val"].bounds))
+    splits = json.loads((root / "holo" / "splits.json").read_text())
+    tables = {
+        n: json.loads((root / cfg.version / f"{n}.json").read_text())
+        for n in ("scene", "sample", "sample_data", "ego_pose")
+    }
+    scene_of = {
+        s["token"]: next(c["name"] for c in tables["scene"] if c["token"] == s["scene_token"])
+        for s in tables["sample"]
+    }
+    ego = {e["token"]: e["translation"] for e in tables["ego_pose"]}
+    ys = {"train": [], "val": []}
+    for sd in tables["sample_data"]:
+        split = "val" if scene_of[sd["sample_token"]] in splits["val"] else "train"
+        ys[split].append(ego[sd["ego_pose_token"]][1])
+    assert max(ys["train"]) <= areas["train"].bounds[3] and min(ys["val"]) >= areas["val"].bounds[1]
+
+
+def test_val_area_that_leaves_no_room_is_refused():
+    src = procedural(4, SMALL_CITY)
+    with pytest.raises(InputError, match="gap"):
+        gen_mod.split_areas(src.world, small_config(val_area=0.5, area_gap_m=10_000.0))
+    with pytest.raises(InputError, match="validation area"):
+        small_config(val_area=1.0)

@@ -46,6 +46,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--jitter", type=float, default=0.5, help="SD-map per-node jitter std, m (default 0.5)")
     p.add_argument("--drop-roads", type=float, default=0.05, help="fraction of roads missing from the SD map")
     p.add_argument("--drop-buildings", type=float, default=0.1, help="fraction of buildings missing")
+    p.add_argument(
+        "--val-area",
+        type=float,
+        default=0.0,
+        help="northern fraction of the world kept for the validation drives (default 0: split by scene)",
+    )
+    p.add_argument(
+        "--area-gap", type=float, default=300.0, help="m between train and val areas (default 300)"
+    )
     p.add_argument("--overwrite", action="store_true", help="replace an existing output directory")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(func=run)
@@ -80,6 +89,8 @@ def run(args: argparse.Namespace) -> int:
         ),
         traffic_per_scene=args.traffic,
         conditions=tuple(c.strip() for c in args.conditions.split(",") if c.strip()),
+        val_area=args.val_area,
+        area_gap_m=args.area_gap,
     )
     source = procedural(args.seed) if args.procedural else from_osm(args.osm, args.seed)
     # SIGTERM unwinds like Ctrl-C, so the staging folder of an interrupted run is removed.

@@ -3,7 +3,9 @@
     L = λ_sem (BCE_bev + BCE_map) + Σ_i γ^(N-i-1) (λ_trans ||t̂_i - t||² + λ_ori |wrap(θ̂_i - θ)|)
 
 with the paper's weights λ_sem = 1000, λ_trans = 1, λ_ori = 10 and γ = 0.85 (HC-Net's iteration
-weighting). Translation is in metres and yaw in radians, both in the tile frame.
+weighting). Translation is in metres and yaw in radians, both in the tile frame. ``semantic_terms``
+selects which BCE terms count (the paper's loss ablation drops the map term, then both); both are
+always logged.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from holo.geometry import angle_diff
 from holo.models.config import require
 
 TRANSLATION_NORMS = ("squared", "euclidean")
+SEMANTIC_TERMS = ("bev", "map")
 
 
 class HoloLoss(nn.Module):
@@ -34,8 +37,15 @@ class HoloLoss(nn.Module):
         gamma: float = 0.85,
         pos_weight: float = 2.13,
         translation_norm: str = "squared",
+        semantic_terms: tuple[str, ...] = SEMANTIC_TERMS,
     ) -> None:
         super().__init__()
+        unknown = set(semantic_terms) - set(SEMANTIC_TERMS)
+        if unknown:
+            raise ValueError(
+                f"loss.semantic_terms must be a subset of {SEMANTIC_TERMS}, got {list(semantic_terms)}"
+            )
+        self.semantic_terms = tuple(semantic_terms)
         if translation_norm not in TRANSLATION_NORMS:
             raise ValueError(
                 f"loss.translation_norm must be one of {TRANSLATION_NORMS}, got {translation_norm!r}"
@@ -61,7 +71,8 @@ class HoloLoss(nn.Module):
             self.bce(out["bev_logits"], batch["bev_target"]),
             self.bce(out["map_logits"], batch["map_target"]),
         )
-        total = self.lambda_sem * (bce_bev + bce_map)
+        sem = {"bev": bce_bev, "map": bce_map}
+        total = self.lambda_sem * sum((sem[k] for k in self.semantic_terms), bce_bev.new_zeros(()))
         terms["bce_bev"], terms["bce_map"] = bce_bev, bce_map
         n = len(out["pose_tile"])
         pose_loss = total.new_zeros(())
@@ -90,6 +101,7 @@ def build_loss(cfg: DictConfig) -> HoloLoss:
             gamma=float(c.gamma),
             pos_weight=float(c.pos_weight),
             translation_norm=str(c.get("translation_norm", "squared")),
+            semantic_terms=tuple(str(t) for t in c.get("semantic_terms", SEMANTIC_TERMS)),
         )
     except ValueError as exc:
         raise InputError(f"config: {exc}") from exc

@@ -53,9 +53,17 @@ class SynthConfig:
     jpeg_quality: int = 90
     conditions: tuple[str, ...] = tuple(CONDITIONS)
     annotate_radius_m: float = 50.0
+    #: Northern fraction of the world reserved for the validation drives (0: split by scene only).
+    val_area: float = 0.0
+    #: Width (m) of the strip between the train and validation areas that no drive enters.
+    area_gap_m: float = 300.0
 
     def __post_init__(self) -> None:
         w, h = self.image_size
+        if not 0.0 <= self.val_area < 1.0:
+            raise InputError(f"validation area fraction must be in [0, 1), got {self.val_area}")
+        if self.area_gap_m < 0:
+            raise InputError(f"area gap must be >= 0 m, got {self.area_gap_m}")
         if w <= 0 or h <= 0:
             raise InputError(f"image size must be positive, got {w}x{h}")
         if self.scenes <= 0:
@@ -146,6 +154,24 @@ def _traffic(
     return cars
 
 
+def split_areas(world: World, cfg: SynthConfig) -> dict[str, shapely.Polygon] | None:
+    """Train (south) and validation (north) drive areas separated by ``cfg.area_gap_m``, or None."""
+    if cfg.val_area == 0.0:
+        return None
+    x0, y0, x1, y1 = world.bounds
+    y_split = y1 - cfg.val_area * (y1 - y0)
+    half = cfg.area_gap_m / 2
+    if not (y0 < y_split - half and y_split + half < y1):
+        raise InputError(
+            f"a {cfg.area_gap_m:g} m gap does not fit between the areas of a world {y1 - y0:.0f} m tall "
+            f"(validation area {cfg.val_area:g})"
+        )
+    return {
+        "train": shapely.box(x0, y0, x1, y_split - half),
+        "val": shapely.box(x0, y_split + half, x1, y1),
+    }
+
+
 def generate(
     out: str | Path,
     world: World,
@@ -168,11 +194,14 @@ def generate(
     width, height = cfg.image_size
     cams = nuscenes_rig(width, height)
     tokens = Tokens(_scene_rng(cfg.seed, 0))
+    n_val = min(cfg.scenes - 1, max(1 if cfg.scenes > 1 else 0, round(cfg.val_fraction * cfg.scenes)))
+    areas = split_areas(world, cfg)
 
     drives, traffic, lights = [], [], []
     for i in range(cfg.scenes):
         rng = _scene_rng(cfg.seed, 1, i)
-        ego = drive(world, rng, cfg.drive)
+        region = None if areas is None else areas["val" if i >= cfg.scenes - n_val else "train"]
+        ego = drive(world, rng, cfg.drive, region=region)
         drives.append(ego)
         traffic.append(_traffic(world, ego, cfg.traffic_per_scene, cfg.drive, rng))
         cond = (
@@ -188,7 +217,6 @@ def generate(
         shapely.prepare(path)
         parked = parked[~shapely.intersects(path, car_footprints(parked))]
     renderer = Renderer(world, cams, parked, cfg.seed)
-    n_val = min(cfg.scenes - 1, max(1 if cfg.scenes > 1 else 0, round(cfg.val_fraction * cfg.scenes)))
 
     with staged_directory(out, overwrite) as stage:
         tables = NuScenesTables(tokens, cams)
@@ -257,6 +285,7 @@ def generate(
                         "world": world_info or {},
                     }
                 },
+                "areas": {k: list(a.bounds) for k, a in (areas or {}).items()},
                 "scenes": {
                     n: {"lighting": lt.to_json(), "moving_cars": len(c)}
                     for n, lt, c in zip(names, lights, traffic, strict=True)

@@ -88,10 +88,12 @@ def drive(
     cfg: DriveConfig | None = None,
     near: np.ndarray | None = None,
     near_radius: float = 150.0,
+    region: shapely.Geometry | None = None,
 ) -> Trajectory:
     """One drive of ``cfg.duration_s`` along the graph, in the right-hand lane, poses on the drivable area.
 
-    ``near`` restricts the start to graph nodes within ``near_radius`` metres of a point (for traffic).
+    ``near`` restricts the start to graph nodes within ``near_radius`` metres of a point (for traffic);
+    ``region`` keeps every keyframe inside a polygon (for train and validation areas that do not overlap).
     """
     cfg = cfg or DriveConfig()
     g = world.graph
@@ -99,8 +101,15 @@ def drive(
     if near is not None:
         xy = np.array(nodes)
         nodes = [nodes[i] for i in np.flatnonzero(np.hypot(*(xy - near).T) < near_radius)] or nodes
+    if region is not None:
+        xy = np.array(nodes)
+        nodes = [nodes[i] for i in np.flatnonzero(shapely.contains_xy(region, xy[:, 0], xy[:, 1]))]
+        if not nodes:
+            raise InputError(f"no road of the world lies inside the drive region {region.bounds}")
     n_key = round(cfg.duration_s * cfg.keyframe_hz) + 1
     inner = world.drivable.buffer(-0.5)
+    if region is not None:
+        inner = inner.intersection(region)
     shapely.prepare(inner)
     for _ in range(cfg.max_tries):
         a = nodes[rng.integers(len(nodes))]

@@ -1,4 +1,4 @@
-"""``holo train CONFIG [key=value ...]`` and ``holo eval CONFIG --checkpoint CKPT``."""
+"""``holo train CONFIG [key=value ...]``, ``holo eval CONFIG --checkpoint CKPT`` and ``holo report``."""
 
 from __future__ import annotations
 
@@ -37,6 +37,22 @@ def _eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def _report(args: argparse.Namespace) -> int:
+    from holo.errors import InputError
+    from holo.train.report import benchmark_report
+
+    runs = {}
+    for item in args.runs:
+        label, sep, run = item.rpartition("=")
+        if not sep or not label or not run:
+            raise InputError(f"run '{item}' must be LABEL=RUN_DIR")
+        runs[label] = run
+    md = benchmark_report(runs, args.out, args.curves)
+    print(md.read_text(), end="")
+    print(f"wrote {md} and {md.parent / 'convergence.png'}")
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train", help="train a model from a config")
     p.add_argument("config")
@@ -57,3 +73,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     e.add_argument("--limit", type=int, help="evaluate only the first N samples")
     e.add_argument("overrides", nargs="*", help="config overrides key=value")
     e.set_defaults(func=_eval)
+
+    r = sub.add_parser("report", help="table and convergence figure of several evaluated runs")
+    r.add_argument("runs", nargs="+", metavar="LABEL=RUN_DIR", help="run directory with eval.json and logs")
+    r.add_argument("--out", required=True, help="folder for results.md and convergence.png")
+    r.add_argument("--curves", nargs="+", metavar="LABEL", help="runs drawn in the figure (default all)")
+    r.set_defaults(func=_report)

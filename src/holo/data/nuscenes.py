@@ -164,5 +164,7 @@ class NuScenesAdapter:
             for ptoken in rec["polygon_tokens"]:
                 # Map polygons may touch themselves; repair rather than drop them.
                 geom = shapely.make_valid(nmap.extract_polygon(ptoken))
-                polys.extend(g for g in shapely.get_parts(geom) if isinstance(g, shapely.Polygon) and not g.is_empty)
+                polys.extend(
+                    g for g in shapely.get_parts(geom) if isinstance(g, shapely.Polygon) and not g.is_empty
+                )
         return polys

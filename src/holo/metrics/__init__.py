@@ -6,6 +6,7 @@ from holo.metrics.localization import (
     LocalizationMetrics,
     PoseErrors,
     format_table,
+    markdown_table,
     pose_errors,
     recall,
 )
@@ -18,6 +19,7 @@ __all__ = [
     "LocalizationMetrics",
     "PoseErrors",
     "format_table",
+    "markdown_table",
     "pose_errors",
     "recall",
 ]

@@ -129,3 +129,21 @@ def format_table(rows: dict[str, dict], title: str | None = None) -> str:
             + f"{r['ape_m']:9.2f}{r['aoe_deg']:9.2f}{r['n']:7d}"
         )
     return "\n".join(lines)
+
+
+def markdown_table(rows: dict[str, dict], digits: int = 2) -> str:
+    """Named results as a Markdown table in the paper's layout; a row may be partial (``-`` if missing)."""
+    cols = (
+        [f"R@{t:g}m" for t in THRESHOLDS_M] + [f"R@{t:g}°" for t in THRESHOLDS_DEG] + ["APE (m)", "AOE (°)"]
+    )
+    lines = ["| Method | " + " | ".join(cols) + " |", "|---|" + "---:|" * len(cols)]
+
+    def cell(x) -> str:
+        return "-" if x is None or (isinstance(x, float) and np.isnan(x)) else f"{x:.{digits}f}"
+
+    for name, r in rows.items():
+        pr, orr = r.get("position_recall", {}), r.get("orientation_recall", {})
+        vals = [pr.get(f"{t:g}") for t in THRESHOLDS_M] + [orr.get(f"{t:g}") for t in THRESHOLDS_DEG]
+        vals += [r.get("ape_m"), r.get("aoe_deg")]
+        lines.append(f"| {name} | " + " | ".join(cell(v) for v in vals) + " |")
+    return "\n".join(lines)

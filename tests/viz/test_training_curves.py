@@ -1,0 +1,85 @@
+import json
+
+import numpy as np
+import pytest
+
+from holo.cli.main import main
+from holo.errors import InputError
+from holo.train.report import benchmark_report, training_summary
+from holo.viz.training import convergence_figure, final_iteration, read_training_log, smooth
+
+
+def write_log(run, version: int, rows: list[dict]) -> None:
+    path = run / "csv" / f"version_{version}" / "metrics.csv"
+    path.parent.mkdir(parents=True)
+    cols = sorted({k for r in rows for k in r})
+    lines = [",".join(cols)] + [",".join(str(r.get(c, "")) for c in cols) for r in rows]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def fake_run(run, iters: int, scale: float) -> None:
+    """Two log versions (a resume at step 20 that repeats step 20) and a validation row."""
+
+    def row(step):
+        r = {"step": step, "epoch": 0}
+        for i in range(iters):
+            r[f"train/pos_err_m/{i}"] = scale * (100 - step) / (i + 1)
+            r[f"train/yaw_err_deg/{i}"] = scale * 0.1 * (100 - step) / (i + 1)
+        return r
+
+    write_log(run, 0, [row(s) for s in (0, 10, 20)] + [{"step": 20, "epoch": 0, "val/R@5m": 1.0}])
+    write_log(run, 1, [row(s) for s in (20, 30, 40)] + [{"step": 40, "epoch": 1, "val/R@5m": 7.5}])
+
+
+def test_logs_of_a_resumed_run_are_merged_by_step(tmp_path):
+    fake_run(tmp_path, iters=3, scale=1.0)
+    curves = read_training_log(tmp_path)
+    steps, vals = final_iteration(curves, "train/pos_err_m")
+    np.testing.assert_array_equal(steps, [0, 10, 20, 30, 40])
+    np.testing.assert_allclose(vals, (100 - steps) / 3)
+    np.testing.assert_array_equal(curves["val/R@5m"][1], [1.0, 7.5])
+    assert "epoch" not in curves
+    s = training_summary(curves)
+    assert s["steps"] == 41 and s["train_pos_err_m"] == pytest.approx(60 / 3)
+    with pytest.raises(InputError, match="no training log"):
+        read_training_log(tmp_path / "missing")
+    with pytest.raises(InputError, match="train/loss"):
+        final_iteration(curves, "train/loss")
+
+
+def test_smooth_is_a_trailing_mean_of_the_same_length():
+    np.testing.assert_allclose(smooth(np.array([1.0, 3.0, 5.0, 7.0]), 2), [1.0, 2.0, 4.0, 6.0])
+    np.testing.assert_allclose(smooth(np.arange(5.0), 1), np.arange(5.0))
+
+
+def test_convergence_figure_is_a_png(tmp_path):
+    fake_run(tmp_path / "a", 6, 1.0)
+    out = convergence_figure({"a": read_training_log(tmp_path / "a")}, tmp_path / "fig.png")
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def eval_json(ape: float) -> dict:
+    rec = {"1": 10.0, "2": 20.0, "5": 50.0, "10": 90.0}
+    return {"n": 12, "position_recall": rec, "orientation_recall": rec, "ape_m": ape, "aoe_deg": 1.5}
+
+
+def test_report_tables_every_run_and_draws_the_chosen_ones(tmp_path, capsys):
+    for name, scale in (("homo", 1.0), ("pose", 2.0)):
+        fake_run(tmp_path / name, 1, scale)
+        (tmp_path / name / "eval.json").write_text(json.dumps(eval_json(3.0 * scale)))
+    md = benchmark_report({"Homography": tmp_path / "homo", "Pose": tmp_path / "pose"}, tmp_path / "out")
+    text = md.read_text()
+    assert (
+        "| Homography | 10.00 | 20.00 | 50.00 | 90.00 | 10.00 | 20.00 | 50.00 | 90.00 | 3.00 | 1.50 |" in text
+    )
+    assert "| Pose | 41 | 120.00 | 12.00 |" in text
+    assert (tmp_path / "out" / "convergence.png").is_file()
+    assert main(["report", f"H={tmp_path / 'homo'}", "--out", str(tmp_path / "cli"), "--curves", "H"]) == 0
+    assert "| H |" in capsys.readouterr().out
+    assert main(["report", str(tmp_path / "homo"), "--out", str(tmp_path / "x")]) == 1
+    assert "LABEL=RUN_DIR" in capsys.readouterr().err
+    (tmp_path / "pose" / "eval.json").unlink()
+    with pytest.raises(InputError, match="no evaluation"):
+        benchmark_report({"Pose": tmp_path / "pose"}, tmp_path / "out")
+    with pytest.raises(InputError, match="not reported"):
+        benchmark_report({"Homography": tmp_path / "homo"}, tmp_path / "out", curves=["Pose"])

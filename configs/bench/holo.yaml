@@ -27,11 +27,11 @@ data:
 
 train:
   batch_size: 4
-  steps: 1000
+  steps: 700
   num_workers: 1
-  val_every: 250
+  val_every: 100
   limit_val_batches: 10
-  ckpt_every: 250
+  ckpt_every: 100
   log_every: 10
   accelerator: cpu
   devices: 1

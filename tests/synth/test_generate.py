@@ -219,3 +219,11 @@ def test_val_area_that_leaves_no_room_is_refused():
         gen_mod.split_areas(src.world, small_config(val_area=0.5, area_gap_m=10_000.0))
     with pytest.raises(InputError, match="validation area"):
         small_config(val_area=1.0)
+
+
+def test_validation_scene_count():
+    assert gen_mod.val_scenes(small_config(scenes=4)) == 1
+    assert gen_mod.val_scenes(small_config(scenes=1)) == 0
+    assert gen_mod.val_scenes(small_config(scenes=2, val_fraction=1.0)) == 2
+    with pytest.raises(InputError, match="validation fraction"):
+        small_config(val_fraction=1.5)

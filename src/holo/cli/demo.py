@@ -19,8 +19,11 @@ from holo.errors import InputError
 ROOT = Path(__file__).resolve().parents[3]
 SHIPPED_CHECKPOINT = ROOT / "checkpoints" / "holo_synth_helsinki.ckpt"
 BUNDLED_OSM = ROOT / "tests" / "data" / "helsinki.osm.pbf"
-#: The demo's drives: another seed than the training data's (seed 1), so they are unseen scenes.
+#: The demo's drives: another seed than the benchmark data's (seed 7), so they are unseen scenes.
 DEMO_SEED = 1000
+#: Every demo drive stays in the benchmark's validation area (the north 35 % of the extract, 300 m from
+#: the training drives: configs/bench/reproduce.sh), so the shipped model localizes streets it never saw.
+DEMO_AREA = {"val_area": 0.35, "area_gap_m": 300.0}
 
 
 def demo_dataset(root: Path, scenes: int, image_size: tuple[int, int], duration_s: float) -> Path:
@@ -35,15 +38,23 @@ def demo_dataset(root: Path, scenes: int, image_size: tuple[int, int], duration_
         "image_size": list(image_size),
         "duration_s": duration_s,
         "osm": BUNDLED_OSM.name,
+        **DEMO_AREA,
     }
     marker = root / "holo" / "demo.json"
     if marker.is_file() and json.loads(marker.read_text()) == stamp:
         print(f"[1/4] dataset: reusing {root}")
         return root
-    print(f"[1/4] dataset: rendering {scenes} scenes of synthetic Helsinki into {root} (once)")
+    print(
+        f"[1/4] dataset: rendering {scenes} scenes of synthetic Helsinki (held-out area) into {root} (once)"
+    )
     src = from_osm(BUNDLED_OSM, DEMO_SEED)
     cfg = SynthConfig(
-        scenes=scenes, seed=DEMO_SEED, image_size=image_size, drive=DriveConfig(duration_s=duration_s)
+        scenes=scenes,
+        seed=DEMO_SEED,
+        image_size=image_size,
+        drive=DriveConfig(duration_s=duration_s),
+        val_fraction=1.0,
+        **DEMO_AREA,
     )
     generate(root, src.world, src.origin, src.location, cfg, overwrite=True, world_info=src.info)
     marker.write_text(json.dumps(stamp))

@@ -47,6 +47,7 @@ class SynthConfig:
     drive: DriveConfig = field(default_factory=DriveConfig)
     error_model: ErrorModel = field(default_factory=ErrorModel)
     traffic_per_scene: int = 6
+    #: Fraction of the scenes in the validation split (the last ones); 1 puts every scene there.
     val_fraction: float = 0.25
     ground_mpp: float = 0.1
     view_margin_m: float = 150.0
@@ -60,6 +61,8 @@ class SynthConfig:
 
     def __post_init__(self) -> None:
         w, h = self.image_size
+        if not 0.0 <= self.val_fraction <= 1.0:
+            raise InputError(f"validation fraction must be in [0, 1], got {self.val_fraction}")
         if not 0.0 <= self.val_area < 1.0:
             raise InputError(f"validation area fraction must be in [0, 1), got {self.val_area}")
         if self.area_gap_m < 0:
@@ -154,6 +157,13 @@ def _traffic(
     return cars
 
 
+def val_scenes(cfg: SynthConfig) -> int:
+    """Number of validation scenes: at least one and one training scene left, unless all are asked for."""
+    if cfg.val_fraction == 1.0:
+        return cfg.scenes
+    return min(cfg.scenes - 1, max(1 if cfg.scenes > 1 else 0, round(cfg.val_fraction * cfg.scenes)))
+
+
 def split_areas(world: World, cfg: SynthConfig) -> dict[str, shapely.Polygon] | None:
     """Train (south) and validation (north) drive areas separated by ``cfg.area_gap_m``, or None."""
     if cfg.val_area == 0.0:
@@ -194,7 +204,7 @@ def generate(
     width, height = cfg.image_size
     cams = nuscenes_rig(width, height)
     tokens = Tokens(_scene_rng(cfg.seed, 0))
-    n_val = min(cfg.scenes - 1, max(1 if cfg.scenes > 1 else 0, round(cfg.val_fraction * cfg.scenes)))
+    n_val = val_scenes(cfg)
     areas = split_areas(world, cfg)
 
     drives, traffic, lights = [], [], []

@@ -13,8 +13,8 @@ from nuscenes.nuscenes import NuScenes
 from nuscenes.utils.geometry_utils import view_points
 from pyquaternion import Quaternion
 
+from holo.data.nuscenes_map import open_map
 from holo.osm import read_osm, resolve_origin
-from holo.synth.devkit import open_map
 from holo.synth.rig import CAMERA_CHANNELS
 from holo.synth.world import CLASSES
 

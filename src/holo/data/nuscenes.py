@@ -156,7 +156,7 @@ class NuScenesAdapter:
         """Drivable-area polygons of the HD map expansion, in the map (= ENU) frame."""
         if not (self.dataroot / "maps" / "expansion" / f"{location}.json").is_file():
             return []
-        from holo.synth.devkit import open_map
+        from holo.data.nuscenes_map import open_map
 
         nmap = open_map(self.dataroot, location)
         polys = []

@@ -1,4 +1,4 @@
-"""Opening a synthetic location with the nuScenes devkit's map API.
+"""Opening any location (nuScenes or holo synthetic) with the nuScenes devkit's map API.
 
 ``NuScenesMap`` accepts only the four nuScenes map names and ``get_map_mask`` looks up a hard-coded
 map size per name. ``open_map`` registers the extra location name with the devkit and supplies the

@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 import torch
 from omegaconf import OmegaConf
@@ -78,6 +79,10 @@ def test_eval_cli_json_schema_and_determinism(trained, tmp_path, capsys):
     assert isinstance(rep["ape_m"], float) and isinstance(rep["aoe_deg"], float)
     assert len(rep["per_iteration"]) == 6 and set(rep["per_iteration"][0]) >= {"position_recall", "ape_m"}
     assert set(rep["iou"]) == {"bev_road", "bev_building", "map_road", "map_building"}
+    smp = rep["samples"]
+    assert len(smp["token"]) == len(set(smp["token"])) == len(smp["scene"]) == rep["n"]
+    assert np.mean(smp["position_m"]) == pytest.approx(rep["ape_m"])
+    assert np.mean(smp["orientation_deg"]) == pytest.approx(rep["aoe_deg"])
     again = tmp_path / "again.json"
     assert (
         main(

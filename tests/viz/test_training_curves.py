@@ -60,7 +60,20 @@ def test_convergence_figure_is_a_png(tmp_path):
 
 def eval_json(ape: float) -> dict:
     rec = {"1": 10.0, "2": 20.0, "5": 50.0, "10": 90.0}
-    return {"n": 12, "position_recall": rec, "orientation_recall": rec, "ape_m": ape, "aoe_deg": 1.5}
+    samples = {
+        "token": [f"t{i}" for i in range(12)],
+        "scene": [f"s{i // 3}" for i in range(12)],
+        "position_m": [ape + 0.1 * (i % 3) for i in range(12)],
+        "orientation_deg": [1.5] * 12,
+    }
+    return {
+        "n": 12,
+        "position_recall": rec,
+        "orientation_recall": rec,
+        "ape_m": ape,
+        "aoe_deg": 1.5,
+        "samples": samples,
+    }
 
 
 def test_report_tables_every_run_and_draws_the_chosen_ones(tmp_path, capsys):
@@ -72,14 +85,26 @@ def test_report_tables_every_run_and_draws_the_chosen_ones(tmp_path, capsys):
     assert (
         "| Homography | 10.00 | 20.00 | 50.00 | 90.00 | 10.00 | 20.00 | 50.00 | 90.00 | 3.00 | 1.50 |" in text
     )
-    assert "| Pose | 41 | 120.00 | 12.00 |" in text
+    assert "| Pose | 41 | 120.00 | 12.00 | 6.10 - 6.10 | 1.50 - 1.50 |" in text
+    md = benchmark_report(
+        {"Homography": tmp_path / "homo", "Pose": tmp_path / "pose"},
+        tmp_path / "out",
+        compare=[("Homography", "Pose")],
+    )
+    assert (
+        "| Homography vs Pose | -3.00 [-3.00, -3.00] | +0.00 [+0.00, +0.00] | A lower APE; AOE not distinguishable |"
+        in md.read_text()
+    )
     assert (tmp_path / "out" / "convergence.png").is_file()
-    assert main(["report", f"H={tmp_path / 'homo'}", "--out", str(tmp_path / "cli"), "--curves", "H"]) == 0
-    assert "| H |" in capsys.readouterr().out
+    argv = ["report", f"H={tmp_path / 'homo'}", f"P={tmp_path / 'pose'}", "--out", str(tmp_path / "cli")]
+    assert main([*argv, "--curves", "H", "--compare", "P", "H"]) == 0
+    assert "| P vs H | +3.00" in capsys.readouterr().out
     assert main(["report", str(tmp_path / "homo"), "--out", str(tmp_path / "x")]) == 1
     assert "LABEL=RUN_DIR" in capsys.readouterr().err
     (tmp_path / "pose" / "eval.json").unlink()
     with pytest.raises(InputError, match="no evaluation"):
         benchmark_report({"Pose": tmp_path / "pose"}, tmp_path / "out")
+    with pytest.raises(InputError, match="not reported"):
+        benchmark_report({"Homography": tmp_path / "homo"}, tmp_path / "out", compare=[("Homography", "X")])
     with pytest.raises(InputError, match="not reported"):
         benchmark_report({"Homography": tmp_path / "homo"}, tmp_path / "out", curves=["Pose"])

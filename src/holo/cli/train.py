@@ -47,7 +47,7 @@ def _report(args: argparse.Namespace) -> int:
         if not sep or not label or not run:
             raise InputError(f"run '{item}' must be LABEL=RUN_DIR")
         runs[label] = run
-    md = benchmark_report(runs, args.out, args.curves)
+    md = benchmark_report(runs, args.out, args.curves, [tuple(c) for c in args.compare or []])
     print(md.read_text(), end="")
     print(f"wrote {md} and {md.parent / 'convergence.png'}")
     return 0
@@ -78,4 +78,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("runs", nargs="+", metavar="LABEL=RUN_DIR", help="run directory with eval.json and logs")
     r.add_argument("--out", required=True, help="folder for results.md and convergence.png")
     r.add_argument("--curves", nargs="+", metavar="LABEL", help="runs drawn in the figure (default all)")
+    r.add_argument(
+        "--compare",
+        nargs=2,
+        action="append",
+        metavar=("A", "B"),
+        help="table the paired differences of runs A and B (repeatable)",
+    )
     r.set_defaults(func=_report)

@@ -1,5 +1,6 @@
-"""The paper's localization metrics (Recall@X m / deg, APE, AOE) and their accumulation."""
+"""The paper's localization metrics (Recall@X m / deg, APE, AOE), their accumulation and comparison."""
 
+from holo.metrics.compare import paired_difference, scene_bootstrap
 from holo.metrics.localization import (
     THRESHOLDS_DEG,
     THRESHOLDS_M,
@@ -20,6 +21,8 @@ __all__ = [
     "PoseErrors",
     "format_table",
     "markdown_table",
+    "paired_difference",
     "pose_errors",
     "recall",
+    "scene_bootstrap",
 ]

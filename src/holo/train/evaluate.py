@@ -116,13 +116,25 @@ def evaluate(
         collate_fn=collate,
     )
     acc = EvalAccumulator()
+    tokens: list[str] = []
     with torch.inference_mode():
         for batch in tqdm(loader, desc=f"eval {split}", unit="batch"):
             if "pose_gt" not in batch:
                 continue
             batch = {k: v.to(device) if isinstance(v, torch.Tensor) else v for k, v in batch.items()}
             acc.update(module(batch), batch)
+            tokens += list(batch["token"])
     report = acc.report()
+    if acc.per_iteration:
+        # Per-sample final errors with their scene, for paired and scene-bootstrap comparisons of runs.
+        scene_of = {f.token: f.scene for f in ds.frames}
+        final = acc.per_iteration[-1]
+        report["samples"] = {
+            "token": tokens,
+            "scene": [scene_of[t] for t in tokens],
+            "position_m": final._cat("position_m").tolist(),
+            "orientation_deg": final._cat("orientation_deg").tolist(),
+        }
     report["split"], report["checkpoint"] = split, str(checkpoint)
     report["skipped"] = len(ds.skipped)
     return report

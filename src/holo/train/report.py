@@ -1,4 +1,5 @@
-"""Results of several runs side by side: the paper's table (Markdown) and the convergence figure."""
+"""Results of several runs side by side: the paper's table (Markdown), noise intervals, paired
+comparisons and the convergence figure."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import tempfile
 from pathlib import Path
 
 from holo.errors import InputError
-from holo.metrics import markdown_table
+from holo.metrics import markdown_table, paired_difference, scene_bootstrap
 from holo.viz.training import convergence_figure, final_iteration, mean_over_last, read_training_log
 
 #: File a run's evaluation is read from (``holo eval ... --json RUN_DIR/eval.json``).
@@ -25,6 +26,12 @@ def _read_eval(run_dir: Path) -> dict:
         raise InputError(f"{path}: not valid JSON ({exc})") from exc
 
 
+def _samples(report: dict, label: str) -> dict:
+    if "samples" not in report:
+        raise InputError(f"the evaluation of '{label}' has no per-sample errors (re-run holo eval)")
+    return report["samples"]
+
+
 def training_summary(curves: dict) -> dict:
     """Last logged step and the mean training errors over the last 10 % of the log."""
     pos, yaw = final_iteration(curves, "train/pos_err_m"), final_iteration(curves, "train/yaw_err_deg")
@@ -35,36 +42,82 @@ def training_summary(curves: dict) -> dict:
     }
 
 
-def benchmark_report(
-    runs: dict[str, str | Path], out_dir: str | Path, curves: list[str] | None = None
-) -> Path:
-    """Write ``OUT/results.md`` (table of every run) and ``OUT/convergence.png`` (runs in ``curves``).
+def _verdict(d: dict, what: str) -> str:
+    if d["hi"] < 0:
+        return f"A lower {what}"
+    if d["lo"] > 0:
+        return f"B lower {what}"
+    return f"{what} not distinguishable"
 
-    Each run directory holds the training log and ``eval.json``; returns the Markdown file.
+
+def comparison_lines(evals: dict[str, dict], pairs: list[tuple[str, str]]) -> list[str]:
+    """Markdown rows of the paired differences A - B in APE and AOE, with scene-bootstrap 95 % intervals."""
+    lines = [
+        "| A vs B | ΔAPE A-B (m) [95 % interval] | ΔAOE A-B (°) [95 % interval] | verdict |",
+        "|---|---:|---:|---|",
+    ]
+    for a, b in pairs:
+        sa, sb = _samples(evals[a], a), _samples(evals[b], b)
+        dp, do = paired_difference(sa, sb, "position_m"), paired_difference(sa, sb, "orientation_deg")
+        lines.append(
+            f"| {a} vs {b} | {dp['mean']:+.2f} [{dp['lo']:+.2f}, {dp['hi']:+.2f}] | "
+            f"{do['mean']:+.2f} [{do['lo']:+.2f}, {do['hi']:+.2f}] | "
+            f"{_verdict(dp, 'APE')}; {_verdict(do, 'AOE')} |"
+        )
+    return lines
+
+
+def _summary_lines(evals: dict[str, dict], logs: dict[str, dict]) -> list[str]:
+    lines = [
+        "| Method | steps | train position error (m) | train yaw error (°) "
+        "| APE 95 % interval (m) | AOE 95 % interval (°) |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    for label, curves in logs.items():
+        s, smp = training_summary(curves), evals[label].get("samples")
+        ape = aoe = "-"
+        if smp:
+            ape = "{:.2f} - {:.2f}".format(*scene_bootstrap(smp["position_m"], smp["scene"]))
+            aoe = "{:.2f} - {:.2f}".format(*scene_bootstrap(smp["orientation_deg"], smp["scene"]))
+        lines.append(
+            f"| {label} | {s['steps']} | {s['train_pos_err_m']:.2f} | {s['train_yaw_err_deg']:.2f} "
+            f"| {ape} | {aoe} |"
+        )
+    return lines
+
+
+def benchmark_report(
+    runs: dict[str, str | Path],
+    out_dir: str | Path,
+    curves: list[str] | None = None,
+    compare: list[tuple[str, str]] | None = None,
+) -> Path:
+    """Write ``OUT/results.md`` (every run) and ``OUT/convergence.png`` (the runs in ``curves``).
+
+    Each run directory holds the training log and ``eval.json``; ``compare`` lists (A, B) pairs whose
+    paired differences are tabled. Returns the Markdown file.
     """
     out_dir = Path(out_dir)
+    unknown = (set(curves or []) | {x for pair in compare or [] for x in pair}) - set(runs)
+    if unknown:
+        raise InputError(f"--curves/--compare name runs that are not reported: {sorted(unknown)}")
     evals, logs = {}, {}
     for label, run in runs.items():
-        run = Path(run)
-        evals[label], logs[label] = _read_eval(run), read_training_log(run)
-    unknown = set(curves or []) - set(runs)
-    if unknown:
-        raise InputError(f"--curves names runs that are not reported: {sorted(unknown)}")
-    sizes = {r["n"] for r in evals.values()}
-    lines = [markdown_table(evals), ""]
-    lines.append(f"Samples evaluated per run: {', '.join(str(n) for n in sorted(sizes))}.")
+        evals[label], logs[label] = _read_eval(Path(run)), read_training_log(run)
+    sizes = sorted({r["n"] for r in evals.values()})
+    lines = [markdown_table(evals), "", f"Samples evaluated per run: {', '.join(map(str, sizes))}.", ""]
+    lines += _summary_lines(evals, logs)
     lines += [
         "",
-        "| Method | steps | train position error (m) | train yaw error (°) |",
-        "|---|---:|---:|---:|",
+        "Training errors: final iteration, mean over the last 10 % of the logged steps. Intervals: "
+        "bootstrap over the validation scenes (whole drives resampled, 2,000 draws).",
     ]
-    for label, c in logs.items():
-        s = training_summary(c)
+    if compare:
+        lines += ["", *comparison_lines(evals, compare), ""]
         lines.append(
-            f"| {label} | {s['steps']} | {s['train_pos_err_m']:.2f} | {s['train_yaw_err_deg']:.2f} |"
+            "Paired over the same samples and priors; a difference whose interval contains 0 is within "
+            "the noise of this validation set."
         )
-    lines.append("")
-    lines.append("Training errors: final iteration, mean over the last 10 % of the logged steps.")
     out_dir.mkdir(parents=True, exist_ok=True)
     convergence_figure({k: logs[k] for k in (curves or runs)}, out_dir / "convergence.png")
     md = out_dir / "results.md"

@@ -32,4 +32,10 @@ printf '%s\n' holo_it1 holo_posehead holo holo_ca holo_it2 holo_no_map_sem holo_
   "HOLO, 1 it. (homography)=runs/bench/holo_it1" "HOLO, 1 it. (pose head)=runs/bench/holo_posehead" \
   "HOLO-CA, 1 it.=runs/bench/holo_ca" "HOLO, 6 it., no map sem. loss=runs/bench/holo_no_map_sem" \
   "HOLO, 6 it., oracle BEV=runs/bench/holo_oracle" \
-  --curves "HOLO, 1 it. (homography)" "HOLO, 1 it. (pose head)"
+  --curves "HOLO, 1 it. (homography)" "HOLO, 1 it. (pose head)" \
+  --compare "HOLO, 1 it. (homography)" "HOLO, 1 it. (pose head)" \
+  --compare "HOLO, 1 it. (homography)" "HOLO-CA, 1 it." \
+  --compare "HOLO, 6 it." "HOLO, 1 it. (homography)" \
+  --compare "HOLO, 6 it." "HOLO, 2 it." \
+  --compare "HOLO, 6 it." "HOLO, 6 it., no map sem. loss" \
+  --compare "HOLO, 6 it., oracle BEV" "HOLO, 6 it."

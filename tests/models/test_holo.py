@@ -11,7 +11,7 @@ from holo.errors import InputError
 from holo.geometry import dlt
 from holo.models import build_loss, build_model
 
-ALL_CONFIGS = sorted(p.name for p in CONFIGS.glob("*.yaml"))
+ALL_CONFIGS = sorted(str(p.relative_to(CONFIGS)) for p in CONFIGS.rglob("*.yaml"))
 #: A small HOLO-CA on the CPU grids, two warped iterations.
 CA_SMALL = {
     "model.name": "holo_ca",

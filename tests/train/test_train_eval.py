@@ -70,7 +70,7 @@ def test_eval_cli_json_schema_and_determinism(trained, tmp_path, capsys):
         == 0
     )
     text = capsys.readouterr().out
-    assert "R@1m" in text and "Per iteration" in text and "IoU" in text
+    assert "R@1m" in text and "Per iteration" in text and "IoU" in text and "prior (no localization)" in text
     rep = json.loads(out.read_text())
     assert isinstance(rep["n"], int) and rep["n"] > 0
     for key in ("position_recall", "orientation_recall"):
@@ -79,6 +79,7 @@ def test_eval_cli_json_schema_and_determinism(trained, tmp_path, capsys):
     assert isinstance(rep["ape_m"], float) and isinstance(rep["aoe_deg"], float)
     assert len(rep["per_iteration"]) == 6 and set(rep["per_iteration"][0]) >= {"position_recall", "ape_m"}
     assert set(rep["iou"]) == {"bev_road", "bev_building", "map_road", "map_building"}
+    assert rep["prior"]["n"] == rep["n"]
     smp = rep["samples"]
     assert len(smp["token"]) == len(set(smp["token"])) == len(smp["scene"]) == rep["n"]
     assert np.mean(smp["position_m"]) == pytest.approx(rep["ape_m"])

@@ -113,7 +113,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--data", default=str(ROOT / "data" / "demo-helsinki"), help="where the demo dataset is cached"
     )
-    p.add_argument("--scenes", type=int, default=1)
+    p.add_argument("--scenes", type=int, default=3, help="drives to render and localize (default 3)")
     p.add_argument("--duration", type=float, default=20.0, help="seconds of driving per scene")
     p.add_argument("--limit", type=int, help="localize only the first N samples")
     p.add_argument("--figures", type=int, default=3)

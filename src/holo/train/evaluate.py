@@ -142,7 +142,8 @@ def evaluate(
 
 def report_text(report: dict, name: str = "HOLO") -> str:
     """The paper's tables as text: final iteration, per iteration, lateral/longitudinal, IoU."""
-    lines = [format_table({name: report}, title=f"Localization ({report.get('split', '')}, final iteration)")]
+    rows = {name: report} | ({"prior (no localization)": report["prior"]} if "prior" in report else {})
+    lines = [format_table(rows, title=f"Localization ({report.get('split', '')}, final iteration)")]
     per = {f"iteration {i + 1}": r for i, r in enumerate(report["per_iteration"])}
     lines += ["", format_table(per, title="Per iteration")]
     lines += [

@@ -33,10 +33,12 @@ class EvalAccumulator:
         self.bev_iou = IoUAccumulator(("road", "building"))
         self.map_iou = IoUAccumulator(("road", "building"))
         self.confidence: list[np.ndarray] = []
+        self.prior = LocalizationMetrics()  # the priors themselves: what localization has to beat
 
     def update(self, out: dict, batch: dict) -> None:
         if not self.per_iteration:
             self.per_iteration = [LocalizationMetrics() for _ in out["pose_tile"]]
+        self.prior.update(batch["pose_prior"], batch["pose_gt"])
         world = [world_poses(batch["pose_prior"], pose.detach()) for pose in out["pose_tile"]]
         for acc, pose in zip(self.per_iteration, world, strict=True):
             acc.update(pose, batch["pose_gt"])
@@ -60,6 +62,7 @@ class EvalAccumulator:
             return self
         m = EvalAccumulator()
         m.per_iteration = [acc.sync() for acc in self.per_iteration]
+        m.prior = self.prior.sync()
         gathered: list = [None] * torch.distributed.get_world_size()
         torch.distributed.all_gather_object(gathered, self.confidence)
         m.confidence = [c for part in gathered for c in part]
@@ -75,6 +78,7 @@ class EvalAccumulator:
         final = dict(per_it[-1]) if per_it else {"n": 0}
         bev, mp = self.bev_iou.compute(), self.map_iou.compute()
         final["per_iteration"] = per_it
+        final["prior"] = self.prior.compute()
         final["confidence_vs_error"] = self._confidence_correlation()
         final["iou"] = {
             "bev_road": bev["road"],

@@ -105,7 +105,12 @@ def benchmark_report(
     for label, run in runs.items():
         evals[label], logs[label] = _read_eval(Path(run)), read_training_log(run)
     sizes = sorted({r["n"] for r in evals.values()})
-    lines = [markdown_table(evals), "", f"Samples evaluated per run: {', '.join(map(str, sizes))}.", ""]
+    rows = dict(evals)
+    # Evaluations fix the priors per sample, so every run of a split shares them.
+    prior = next((r["prior"] for r in evals.values() if "prior" in r), None)
+    if prior:
+        rows["prior (no localization)"] = prior
+    lines = [markdown_table(rows), "", f"Samples evaluated per run: {', '.join(map(str, sizes))}.", ""]
     lines += _summary_lines(evals, logs)
     lines += [
         "",

@@ -1,0 +1,32 @@
+import math
+
+import pytest
+import torch
+
+from holo.train.module import EvalAccumulator
+
+
+def batch_and_output(tile_estimate: torch.Tensor) -> tuple[dict, dict]:
+    gt = torch.tensor([[10.0, 5.0, 0.5], [-3.0, 2.0, -1.0]], dtype=torch.float64)
+    prior = gt + torch.tensor([[3.0, 4.0, 0.1], [0.0, -6.0, -0.2]], dtype=torch.float64)
+    batch = {
+        "pose_gt": gt,
+        "pose_prior": prior,
+        "bev_target": torch.zeros(2, 2, 4, 4),
+        "map_target": torch.zeros(2, 2, 4, 4),
+    }
+    out = {
+        "pose_tile": [tile_estimate],
+        "bev_logits": torch.zeros(2, 2, 4, 4),
+        "map_logits": torch.zeros(2, 2, 4, 4),
+    }
+    return out, batch
+
+
+def test_report_carries_the_priors_own_errors():
+    acc = EvalAccumulator()
+    acc.update(*batch_and_output(torch.zeros(2, 3)))  # identity in the tile frame: the estimate is the prior
+    rep = acc.report()
+    assert rep["prior"]["ape_m"] == pytest.approx((5.0 + 6.0) / 2)
+    assert rep["prior"]["aoe_deg"] == pytest.approx(math.degrees(0.15))
+    assert rep["ape_m"] == pytest.approx(rep["prior"]["ape_m"]) and rep["prior"]["n"] == rep["n"] == 2

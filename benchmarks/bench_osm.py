@@ -1,4 +1,6 @@
-"""Speed of the OSM pipeline: reading, cache build/save/load, cached and direct tiles, cache-vs-direct IoU.
+"""Speed and fidelity of the OSM pipeline: reading, cache build/save/load, cached and direct tiles.
+
+Fidelity is cache-vs-direct IoU per class and 8-connected road pieces per tile (a broken line adds pieces).
 
 Run: .venv/bin/python benchmarks/bench_osm.py [--osm tests/data/helsinki.osm.pbf] [--tiles 2000] [--threads 1]
 """
@@ -77,16 +79,23 @@ def main() -> None:
             f"[{label}] cached 256x256 tiles: {1 / per_tile:.0f} tiles/s one by one, "
             f"{len(poses) / t_batch:.0f} tiles/s in batches of 20"
         )
-        inter, union, t_direct = np.zeros(c), np.zeros(c), 0.0
-        for pose in poses[:50]:
+        inter, union, t_direct = np.zeros(len(raster.classes)), np.zeros(len(raster.classes)), 0.0
+        pieces = np.zeros((50, 2), int)  # 8-connected road pieces per tile, direct and cached
+        for i, pose in enumerate(poses[:50]):
             direct, dt = timed(rasterize_tile, osm, *pose, grid, road_width_m=width)
             t_direct += dt
-            cached = raster.tile(*pose, grid).astype(bool)
-            inter += (direct.astype(bool) & cached).sum(axis=(1, 2))
-            union += (direct.astype(bool) | cached).sum(axis=(1, 2))
+            cached = raster.tile(*pose, grid)
+            inter += (direct & cached).sum(axis=(1, 2))
+            union += (direct | cached).sum(axis=(1, 2))
+            road = raster.classes.index("road")
+            pieces[i] = [cv2.connectedComponents(t[road], connectivity=8)[0] - 1 for t in (direct, cached)]
         ious = ", ".join(f"{n} {v:.4f}" for n, v in zip(raster.classes, inter / union, strict=True))
+        diff = np.abs(pieces[:, 1] - pieces[:, 0])
         print(
-            f"[{label}] direct tiles: {50 / t_direct:.0f} tiles/s; cache vs direct IoU over 50 tiles: {ious}"
+            f"[{label}] direct tiles: {50 / t_direct:.0f} tiles/s; cache vs direct IoU over 50 tiles: {ious}; "
+            f"road pieces per tile direct {pieces[:, 0].min()}-{pieces[:, 0].max()} "
+            f"(mean {pieces[:, 0].mean():.1f}), cached {pieces[:, 1].min()}-{pieces[:, 1].max()} "
+            f"(mean {pieces[:, 1].mean():.1f}), |difference| max {diff.max()}"
         )
 
 

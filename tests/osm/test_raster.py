@@ -1,4 +1,5 @@
 import math
+import pickle
 import warnings
 
 import cv2
@@ -61,6 +62,11 @@ def random_poses(osm: OSMMap, n: int, seed: int) -> np.ndarray:
 @pytest.fixture(scope="module")
 def cache_5m(helsinki):
     return CityRaster.build(helsinki, 0.5, road_width_m=5.0)
+
+
+@pytest.fixture(scope="module")
+def cache_1px(helsinki):
+    return CityRaster.build(helsinki, 0.5, road_width_m=None)
 
 
 def synthetic_map() -> OSMMap:
@@ -163,22 +169,40 @@ def test_cache_agrees_with_direct_rasterization(helsinki, cache_5m):
     assert (inter / union >= 0.98).all(), inter / union
 
 
-def test_one_pixel_road_cache_is_within_a_pixel_of_direct_lines(helsinki):
-    cache = CityRaster.build(helsinki, 0.5, road_width_m=None)
-    kernel = np.ones((3, 3), np.uint8)
-    near, total = np.zeros(2), np.zeros(2)
-    inter, union = 0, 0
-    for x, y, yaw in random_poses(helsinki, 8, seed=1):
-        direct = rasterize_tile(helsinki, x, y, yaw, MAP_GRID)
-        cached = cache.tile(x, y, yaw, MAP_GRID)
-        for i, (a, b) in enumerate([(direct[0], cached[0]), (cached[0], direct[0])]):
-            near[i] += (a.astype(bool) & cv2.dilate(b, kernel).astype(bool)).sum()
-            total[i] += a.sum()
-        inter += (direct[1] & cached[1]).sum()
-        union += (direct[1] | cached[1]).sum()
-    # Two rasterizations of a 1 px line rarely share pixels exactly, but they lie within a pixel.
-    assert (near / total >= 0.99).all() and total[0] == pytest.approx(total[1], rel=0.15)
-    assert inter / union >= 0.98
+def road_pieces(channel: np.ndarray) -> int:
+    """8-connected pieces of a road channel: a broken line shows up as extra pieces."""
+    return cv2.connectedComponents(channel, connectivity=8)[0] - 1
+
+
+@pytest.mark.parametrize("grid", [MAP_GRID, GridSpec(96, 64, 1.0)])
+def test_one_pixel_road_cache_matches_direct_lines(helsinki, cache_1px, grid):
+    poses = random_poses(helsinki, 10, seed=1)
+    poses[:5, 2] = [0.0, math.pi / 4, 0.3, -1.9, 2.8]  # axis-aligned, diagonal and arbitrary headings
+    inter, union = np.zeros(2), np.zeros(2)
+    for x, y, yaw in poses:
+        direct = rasterize_tile(helsinki, x, y, yaw, grid)
+        cached = cache_1px.tile(x, y, yaw, grid)
+        inter += (direct & cached).sum(axis=(1, 2))
+        union += (direct | cached).sum(axis=(1, 2))
+        if direct[0].sum() > 100:
+            assert iou(direct[0], cached[0]) >= 0.95, (x, y, yaw)
+        # One piece of slack for a line grazing the tile border; a 1 px band warped from a raster
+        # broke a tile's lines into up to ~70 pieces where direct drawing has at most 5.
+        assert abs(road_pieces(cached[0]) - road_pieces(direct[0])) <= 1, (x, y, yaw)
+    assert inter[0] / union[0] >= 0.95 and inter[1] / union[1] >= 0.98, inter / union
+
+
+def test_one_pixel_road_cache_survives_save_load_and_pickle(helsinki, cache_1px, tmp_path):
+    pose = (10.0, 20.0, 2.0)
+    roads_only = CityRaster.build(helsinki, 0.5, classes=("road",))
+    assert roads_only.data.shape[2] == 0  # nothing left to rasterize: the lines are vectors
+    assert cache_1px.tile(*pose, MAP_GRID)[0].sum() > 200
+    np.testing.assert_array_equal(roads_only.tile(*pose, MAP_GRID)[0], cache_1px.tile(*pose, MAP_GRID)[0])
+    for cache in (cache_1px, roads_only):
+        cache.save(tmp_path / "c.npz")
+        for copy in (CityRaster.load(tmp_path / "c.npz"), pickle.loads(pickle.dumps(cache))):
+            assert len(copy.road_lines) == len(helsinki.roads)
+            np.testing.assert_array_equal(copy.tile(*pose, MAP_GRID), cache.tile(*pose, MAP_GRID))
 
 
 def test_batched_tiles_equal_single_tiles(helsinki, cache_5m):

@@ -5,7 +5,9 @@ Per location four rasters are built once (``holo.osm.CityRaster``) and reused by
 - ``input``: the network's map input, OSM roads as 1 px lines and filled buildings, at the map mpp;
 - ``map_target``: map segmentation target, roads ``road_width_m`` wide (5 m, facts.md) + buildings;
 - ``bev_osm``: the same at the BEV mpp, for BEV targets (roads for ``osm_road``, buildings always);
-- ``bev_hd``: the HD-map drivable area at the BEV mpp (``hd_drivable``).
+- ``bev_hd``: the HD-map drivable area at the BEV mpp (``hd_drivable``);
+- ``bev_truth``: the true world's roads and buildings at the BEV mpp (synthetic data), for BEV targets
+  that show what the cameras see rather than what the SD map says (``data.bev_buildings``).
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from holo.data.frames import DatasetAdapter, LocationMaps
 from holo.errors import InputError
 from holo.geometry import GridSpec
 from holo.osm import Building, OSMMap, OSMStats, read_osm, resolve_origin
-from holo.osm.raster import CityRaster, OutsideMapWarning
+from holo.osm.raster import CACHE_VERSION, CityRaster, OutsideMapWarning
 
 log = logging.getLogger(__name__)
 
@@ -57,6 +59,8 @@ class MapProvider:
         self.road_width_m = road_width_m
         self._rasters: dict[tuple, CityRaster] = {}
         self._maps: dict[str, tuple[LocationMaps, OSMMap]] = {}
+        self._truth: dict[str, OSMMap] = {}
+        self._use_truth: dict[tuple[str, str], bool] = {}
 
     def _location(self, location: str) -> tuple[LocationMaps, OSMMap]:
         if location not in self._maps:
@@ -67,16 +71,39 @@ class MapProvider:
             self._maps[location] = (lm, osm)
         return self._maps[location]
 
+    def truth_source(self, location: str, bev_buildings: str) -> bool:
+        """Whether BEV targets of ``location`` come from the true world (``data.bev_buildings``)."""
+        key = (location, bev_buildings)
+        if key in self._use_truth:
+            return self._use_truth[key]
+        lm, _ = self._location(location)
+        has = lm.truth_path is not None and lm.truth_path.is_file()
+        if bev_buildings == "truth" and not has:
+            raise InputError(
+                f"data.bev_buildings=truth: location '{location}' has no true-world map (synthetic data only); "
+                "use data.bev_buildings=sdmap"
+            )
+        self._use_truth[key] = has and bev_buildings != "sdmap"
+        return self._use_truth[key]
+
+    def _truth_map(self, location: str) -> OSMMap:
+        if location not in self._truth:
+            lm, _ = self._location(location)
+            self._truth[location] = read_osm(lm.truth_path, resolve_origin(lm.origin), progress=False)
+        return self._truth[location]
+
     def raster(self, location: str, kind: str, mpp: float) -> CityRaster:
         key = (location, kind, mpp)
         if key in self._rasters:
             return self._rasters[key]
         lm, osm = self._location(location)
         width = None if kind == "input" else self.road_width_m
-        stamp = lm.osm_path.stat()
+        src_path = lm.truth_path if kind == "bev_truth" else lm.osm_path
+        stamp = src_path.stat()
+        offset = (0.0, 0.0) if kind == "bev_truth" else lm.offset_m
         digest = hashlib.sha1(
-            f"{lm.osm_path.resolve()}|{stamp.st_size}|{stamp.st_mtime_ns}|{lm.origin}|{lm.offset_m}|{kind}|{mpp}|{width}|"
-            f"{len(lm.hd_drivable)}".encode()
+            f"{src_path.resolve()}|{stamp.st_size}|{stamp.st_mtime_ns}|{lm.origin}|{offset}|{kind}|{mpp}|{width}|"
+            f"{len(lm.hd_drivable)}|v{CACHE_VERSION}".encode()
         ).hexdigest()[:12]
         path = self.cache_dir / f"{location}-{kind}-{mpp:g}-{digest}.npz"
         if path.is_file():
@@ -89,6 +116,8 @@ class MapProvider:
                         f"location '{location}' has no HD drivable area; use data.bev_target=osm_road"
                     )
                 source, classes = polygons_as_map(lm.hd_drivable, osm), ("building",)
+            elif kind == "bev_truth":
+                source, classes = self._truth_map(location), ("road", "building")
             else:
                 source, classes = osm, ("road", "building")
             raster = CityRaster.build(source, mpp, road_width_m=width, classes=classes)
@@ -97,15 +126,26 @@ class MapProvider:
         self._rasters[key] = raster
         return raster
 
-    def prepare(self, locations: set[str], bev_grid: GridSpec, map_grid: GridSpec, bev_target: str) -> None:
+    def prepare(
+        self,
+        locations: set[str],
+        bev_grid: GridSpec,
+        map_grid: GridSpec,
+        bev_target: str,
+        bev_buildings: str = "auto",
+    ) -> None:
         """Build every raster up front (in the main process, before loader workers fork)."""
         for loc in sorted(locations):
-            for kind, mpp in self._kinds(bev_grid, map_grid, bev_target):
+            truth = self.truth_source(loc, bev_buildings)
+            for kind, mpp in self._kinds(bev_grid, map_grid, bev_target, truth):
                 self.raster(loc, kind, mpp)
 
     @staticmethod
-    def _kinds(bev_grid: GridSpec, map_grid: GridSpec, bev_target: str) -> list[tuple[str, float]]:
-        kinds = [("input", map_grid.mpp), ("map_target", map_grid.mpp), ("bev_osm", bev_grid.mpp)]
+    def _kinds(
+        bev_grid: GridSpec, map_grid: GridSpec, bev_target: str, truth: bool = False
+    ) -> list[tuple[str, float]]:
+        kinds = [("input", map_grid.mpp), ("map_target", map_grid.mpp)]
+        kinds.append(("bev_truth" if truth else "bev_osm", bev_grid.mpp))
         return kinds + ([("bev_hd", bev_grid.mpp)] if bev_target == "hd_drivable" else [])
 
     def sample_tiles(
@@ -116,6 +156,7 @@ class MapProvider:
         bev_grid: GridSpec,
         map_grid: GridSpec,
         bev_target: str,
+        bev_buildings: str = "auto",
     ) -> SampleTiles:
         with warnings.catch_warnings():
             warnings.simplefilter("error", OutsideMapWarning)
@@ -128,7 +169,8 @@ class MapProvider:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", OutsideMapWarning)
             map_target = self.raster(location, "map_target", map_grid.mpp).tile(*prior, map_grid)
-            bev = self.raster(location, "bev_osm", bev_grid.mpp).tile(*gt, bev_grid)
+            bev_kind = "bev_truth" if self.truth_source(location, bev_buildings) else "bev_osm"
+            bev = self.raster(location, bev_kind, bev_grid.mpp).tile(*gt, bev_grid)
             if bev_target == "hd_drivable":
                 bev = np.stack([self.raster(location, "bev_hd", bev_grid.mpp).tile(*gt, bev_grid)[0], bev[1]])
         return SampleTiles(map_input, map_target, bev)

@@ -15,17 +15,18 @@ import math
 import os
 import tempfile
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
 import numpy as np
+import shapely
 from matplotlib.path import Path as MplPath
 from tqdm import tqdm
 
 from holo.errors import InputError
 from holo.geometry import GridSpec
-from holo.osm.index import MapIndex
+from holo.osm.index import MapIndex, tile_footprint
 from holo.osm.reader import OSMMap
 
 #: Classes a tile can hold, in their default channel order (the map input of HOLO: roads, buildings).
@@ -34,7 +35,7 @@ CLASSES: tuple[str, ...] = ("road", "building")
 #: Fractional bits of the fixed-point coordinates handed to cv2 (1/16 px).
 SHIFT = 4
 
-_CACHE_VERSION = 2
+CACHE_VERSION = 3  # 3: 1 px roads kept as vectors (version 2 stored them as a band that warping broke up)
 
 #: Supersampled pixels rasterized at once while building a cache (bounds its memory).
 STRIP_PIXELS = 1 << 25
@@ -76,6 +77,14 @@ def _to_px(parts: list[np.ndarray], x: float, y: float, yaw: float, grid: GridSp
         return []
     uv = world_to_tile_px(np.concatenate(parts), x, y, yaw, grid)
     return np.split(uv, np.cumsum([len(p) for p in parts])[:-1])
+
+
+def _draw_lines(canvas: np.ndarray, lines: list[np.ndarray], x: float, y: float, yaw: float, grid: GridSpec):
+    """Draw world polylines as 1 px, 8-connected cv2 lines (no antialiasing) at 1/16 px precision."""
+    if lines:  # one transform and rounding for all vertices: per-line numpy calls dominate otherwise
+        points = _fixed_point(world_to_tile_px(np.concatenate(lines), x, y, yaw, grid))
+        parts = np.split(points, np.cumsum([len(line) for line in lines])[:-1])
+        cv2.polylines(canvas, parts, False, 1, 1, cv2.LINE_8, SHIFT)
 
 
 def _fill(
@@ -181,10 +190,7 @@ def _rasterize(
         if name == "building":
             _fill(canvas, [index.building_rings[i] for i in building_ids], x, y, yaw, grid)
         elif road_width_m is None:
-            lines = [
-                _fixed_point(p) for p in _to_px([index.road_coords[i] for i in road_ids], x, y, yaw, grid)
-            ]
-            cv2.polylines(canvas, lines, False, 1, 1, cv2.LINE_8, SHIFT)
+            _draw_lines(canvas, [index.road_coords[i] for i in road_ids], x, y, yaw, grid)
         else:
             rings = index.road_polygon_rings(road_width_m)
             _fill(canvas, [rings[i] for i in road_ids], x, y, yaw, grid)
@@ -210,12 +216,17 @@ def atomic_write(path: Path, write) -> None:
 class CityRaster:
     """A whole map rasterized once, north-up, from which rotated tiles are cut with one affine warp.
 
-    ``data`` is [H, W, C] uint8 coverage (0 = empty, 255 = full; channels interleaved, as cv2 warps
-    them) at ``mpp`` metres per pixel, ``oversample`` (``build``) times finer than the tiles it was built
-    for (``tile_mpp``); its top-left corner is at world (``x0``, ``y_top``). Coverage is the exact
-    centre-sampled raster ``supersample`` times finer again, area-averaged. A tile samples it
-    bilinearly and thresholds at half coverage: the interpolated coverage crosses 1/2 close to the
-    true edge, so edges land within a few hundredths of a tile pixel of direct rasterization.
+    ``data`` is [H, W, K] uint8 coverage (0 = empty, 255 = full; channels interleaved, as cv2 warps
+    them) of the area classes, i.e. ``classes`` without 1 px roads, at ``mpp`` metres per pixel,
+    ``oversample`` (``build``) times finer than the tiles it was built for (``tile_mpp``); its top-left
+    corner is at world (``x0``, ``y_top``). Coverage is the exact centre-sampled raster ``supersample``
+    times finer again, area-averaged. A tile samples it bilinearly and thresholds at half coverage: the
+    interpolated coverage crosses 1/2 close to the true edge, so edges land within a few hundredths of a
+    tile pixel of direct rasterization.
+
+    1 px roads (``road_width_m`` None) are kept as world centre lines (``road_lines``) and drawn into
+    each tile exactly as ``rasterize_tile`` draws them: a warped, thresholded 1 px band breaks up
+    wherever the line falls between the raster's pixel centres.
     """
 
     data: np.ndarray
@@ -226,6 +237,13 @@ class CityRaster:
     road_width_m: float | None
     tile_mpp: float
     alignment: dict | None = None  # the map's Alignment fields, for provenance
+    road_lines: list[np.ndarray] = field(default_factory=list)  # [N, 2] world metres per 1 px road
+
+    def __post_init__(self) -> None:
+        vector = self.road_width_m is None and "road" in self.classes
+        self._line_channel = self.classes.index("road") if vector else None
+        self._area_channels = [c for c in range(len(self.classes)) if c != self._line_channel]
+        self._road_tree = shapely.STRtree([shapely.LineString(line) for line in self.road_lines])
 
     @classmethod
     def build(
@@ -240,8 +258,8 @@ class CityRaster:
     ) -> CityRaster:
         """Rasterize the whole map for tiles of ``mpp`` m/px.
 
-        1 px roads (``road_width_m`` None) are stored as bands one tile pixel wide. ``margin_m`` pads
-        the data bounds (at least half a road width is always added).
+        1 px roads (``road_width_m`` None) are kept as vectors, not rasterized. ``margin_m`` pads the
+        data bounds (at least half a road width is always added).
         """
         classes = _check_classes(classes)
         _check_width(road_width_m)
@@ -252,6 +270,8 @@ class CityRaster:
         index = source.index if isinstance(source, OSMMap) else source
         if index.bounds is None:
             raise InputError(f"map {index.map.source or ''} has no roads or buildings to rasterize")
+        vector = road_width_m is None and "road" in classes
+        areas = tuple(c for c in classes if not (vector and c == "road"))
         stored = mpp / oversample
         pad = margin_m + (road_width_m or mpp) / 2.0 + mpp
         xmin, ymin, xmax, ymax = index.bounds
@@ -260,20 +280,22 @@ class CityRaster:
             math.ceil((ymax - ymin + 2 * pad) / stored),
         )
         x0, y_top = xmin - pad, ymax + pad
-        data = np.empty((height, width, len(classes)), np.uint8)
+        data = np.empty((height, width, len(areas)), np.uint8)
         # Rasterize in horizontal strips so that the supersampled raster never exists in full.
         rows = max(1, STRIP_PIXELS // (width * supersample * supersample))
-        for r0 in tqdm(range(0, height, rows), desc="rasterizing map", unit=" strips", disable=None):
+        strips = range(0, height, rows) if areas else range(0)
+        for r0 in tqdm(strips, desc="rasterizing map", unit=" strips", disable=None):
             h = min(rows, height - r0)
             grid = GridSpec(h * supersample, width * supersample, stored / supersample)
             # A north-up raster is the heading-up tile with yaw = +pi/2.
             cx, cy = x0 + width * stored / 2, y_top - (r0 + h / 2) * stored
-            fine = _rasterize(index, cx, cy, math.pi / 2, grid, road_width_m or mpp, classes, warn=False)
-            for c in range(len(classes)):
+            fine = _rasterize(index, cx, cy, math.pi / 2, grid, road_width_m, areas, warn=False)
+            for c in range(len(areas)):
                 fine[c] *= 255
                 data[r0 : r0 + h, :, c] = cv2.resize(fine[c], (width, h), interpolation=cv2.INTER_AREA)
         alignment = {k: v for k, v in vars(index.map.alignment).items() if not k.startswith("_")}
-        return cls(data, stored, x0, y_top, classes, road_width_m, mpp, alignment)
+        lines = list(index.road_coords) if vector else []
+        return cls(data, stored, x0, y_top, classes, road_width_m, mpp, alignment, lines)
 
     @property
     def bounds(self) -> tuple[float, float, float, float]:
@@ -294,41 +316,49 @@ class CityRaster:
         return np.concatenate([a, t[:, None]], 1)
 
     def tile(self, x: float, y: float, yaw: float, grid: GridSpec) -> np.ndarray:
-        """The tile centred at world pose (x, y, yaw): uint8 [C, H, W] of 0/1, one bilinear warp."""
-        return np.ascontiguousarray(self._tile_hwc(x, y, yaw, grid).transpose(2, 0, 1))
+        """The tile centred at world pose (x, y, yaw): uint8 [C, H, W] of 0/1."""
+        out = np.zeros((len(self.classes), grid.height, grid.width), np.uint8)
+        self._draw_tile(out, x, y, yaw, grid)
+        return out
 
     def tiles(self, poses: np.ndarray, grid: GridSpec) -> np.ndarray:
         """Tiles for [N, 3] poses (x, y, yaw): uint8 [N, C, H, W]."""
         poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
-        out = np.empty((len(poses), len(self.classes), grid.height, grid.width), np.uint8)
+        out = np.zeros((len(poses), len(self.classes), grid.height, grid.width), np.uint8)
         for i, (x, y, yaw) in enumerate(poses):
-            out[i] = self._tile_hwc(x, y, yaw, grid).transpose(2, 0, 1)
+            self._draw_tile(out[i], x, y, yaw, grid)
         return out
 
-    def _tile_hwc(self, x: float, y: float, yaw: float, grid: GridSpec) -> np.ndarray:
-        """The tile as [H, W, C] uint8 of 0/1."""
+    def _draw_tile(self, out: np.ndarray, x: float, y: float, yaw: float, grid: GridSpec) -> None:
+        """Fill the zeroed [C, H, W] ``out``: area channels warped and thresholded, 1 px roads drawn."""
         if _outside(self.bounds, x, y, yaw, grid, 0.0):
             warnings.warn(
                 f"tile at ({x:.1f}, {y:.1f}) m is entirely outside the cached map {self.bounds}; returning zeros",
                 OutsideMapWarning,
                 stacklevel=3,
             )
-            return np.zeros((grid.height, grid.width, len(self.classes)), np.uint8)
-        out = cv2.warpAffine(
-            self.data,
-            self._warp_matrix(x, y, yaw, grid),
-            (grid.width, grid.height),
-            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-            borderMode=cv2.BORDER_CONSTANT,
-            borderValue=0,
-        )
-        cv2.threshold(out, 127, 1, cv2.THRESH_BINARY, dst=out)  # half coverage -> 1
-        return out.reshape(grid.height, grid.width, len(self.classes))
+            return
+        if self._area_channels:
+            warped = cv2.warpAffine(
+                self.data,
+                self._warp_matrix(x, y, yaw, grid),
+                (grid.width, grid.height),
+                flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                borderMode=cv2.BORDER_CONSTANT,
+                borderValue=0,
+            )
+            cv2.threshold(warped, 127, 1, cv2.THRESH_BINARY, dst=warped)  # half coverage -> 1
+            out[self._area_channels] = warped.reshape(grid.height, grid.width, -1).transpose(2, 0, 1)
+        if self._line_channel is not None:
+            # Envelopes only (no predicate): a road drawn needlessly lands outside the tile, so the
+            # lines are those of rasterize_tile, which keeps only roads within a pixel of the tile.
+            near = self._road_tree.query(tile_footprint(x, y, yaw, grid, grid.mpp))
+            _draw_lines(out[self._line_channel], [self.road_lines[i] for i in near], x, y, yaw, grid)
 
     def save(self, path: str | os.PathLike) -> None:
         """Write the cache to ``path`` (compressed .npz) atomically."""
         meta = {
-            "version": _CACHE_VERSION,
+            "version": CACHE_VERSION,
             "shape": list(self.data.shape),
             "mpp": self.mpp,
             "x0": self.x0,
@@ -338,8 +368,14 @@ class CityRaster:
             "tile_mpp": self.tile_mpp,
             "alignment": self.alignment,
         }
+        # The 1 px road lines, concatenated, with each line's end index.
+        road_xy = np.concatenate(self.road_lines) if self.road_lines else np.zeros((0, 2))
+        road_ends = np.cumsum([len(line) for line in self.road_lines], dtype=np.int64)
         atomic_write(
-            Path(path), lambda f: np.savez_compressed(f, data=self.data, meta=np.array(json.dumps(meta)))
+            Path(path),
+            lambda f: np.savez_compressed(
+                f, data=self.data, road_xy=road_xy, road_ends=road_ends, meta=np.array(json.dumps(meta))
+            ),
         )
 
     @classmethod
@@ -349,8 +385,9 @@ class CityRaster:
         try:
             with np.load(path, allow_pickle=False) as z:
                 meta = json.loads(str(z["meta"]))
-                data = z["data"]
-            version, shape = meta.get("version"), meta.get("shape")
+                version, shape = meta.get("version"), meta.get("shape")
+                if version == CACHE_VERSION:  # older files lack arrays: report their version instead
+                    data, road_xy, road_ends = z["data"], z["road_xy"], z["road_ends"]
             fields = (
                 meta["mpp"],
                 meta["x0"],
@@ -363,12 +400,14 @@ class CityRaster:
             raise InputError(f"{path}: no such map cache") from None
         except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
             raise InputError(f"{path}: not a holo map cache ({type(exc).__name__}: {exc})") from None
-        if version != _CACHE_VERSION:
-            raise InputError(f"{path}: map cache version {version} is not {_CACHE_VERSION}; rebuild it")
+        if version != CACHE_VERSION:
+            raise InputError(f"{path}: map cache version {version} is not {CACHE_VERSION}; rebuild it")
         if data.dtype != np.uint8 or list(data.shape) != shape:
             raise InputError(
                 f"{path}: map cache raster {data.dtype}{list(data.shape)} does not match {shape}"
             )
+        if road_xy.shape != (road_ends[-1] if len(road_ends) else 0, 2):
+            raise InputError(f"{path}: map cache road lines {road_xy.shape} do not match their ends")
         mpp, x0, y_top, classes, road_width_m, tile_mpp = fields
         return cls(
             data,
@@ -379,4 +418,5 @@ class CityRaster:
             road_width_m,
             float(tile_mpp),
             meta.get("alignment"),
+            np.split(road_xy, road_ends[:-1]) if len(road_ends) else [],
         )

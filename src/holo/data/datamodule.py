@@ -23,7 +23,12 @@ def build_adapter(data: DictConfig) -> DatasetAdapter:
     if data.dataset == "nuscenes":
         from holo.data.nuscenes import NuScenesAdapter
 
-        return NuScenesAdapter(data.dataroot, version=data.version, osm_dir=data.get("osm_dir"))
+        return NuScenesAdapter(
+            data.dataroot,
+            version=data.version,
+            osm_dir=data.get("osm_dir"),
+            sdmap_drift=str(data.get("sdmap_drift", "corrected")),
+        )
     raise InputError(f"unknown data.dataset {data.dataset!r}; known: nuscenes")
 
 
@@ -35,6 +40,7 @@ def sample_config(data: DictConfig, seed: int = 0) -> SampleConfig:
         noise_deg=float(data.noise_deg),
         train_cameras=int(data.get("train_cameras", 5)),
         bev_target=str(data.bev_target),
+        bev_buildings=str(data.get("bev_buildings", "auto")),
         augment=AugmentConfig(
             resize_lim=tuple(aug.get("resize_lim", AugmentConfig.resize_lim)),
             bot_pct_lim=tuple(aug.get("bot_pct_lim", AugmentConfig.bot_pct_lim)),

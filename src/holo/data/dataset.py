@@ -20,6 +20,11 @@ from holo.geometry import SE2, GridSpec, homography_to_corners, relative_pose_to
 
 log = logging.getLogger(__name__)
 
+#: Where the BEV targets' buildings (and ``osm_road`` roads) come from: the true world (what the
+#: cameras see; synthetic data only), the SD map (the paper's definition on nuScenes, which labels
+#: buildings missing from OSM as empty), or ``auto``: the true world where the dataset has it.
+BEV_BUILDINGS = ("auto", "truth", "sdmap")
+
 
 @dataclass(frozen=True)
 class SampleConfig:
@@ -34,6 +39,7 @@ class SampleConfig:
     noise_deg: float = 30.0
     train_cameras: int = 5
     bev_target: str = "hd_drivable"  # or "osm_road"
+    bev_buildings: str = "auto"  # "truth", "sdmap" or "auto" (truth where the dataset has it)
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     seed: int = 0
     on_error: str = "raise"  # or "skip"
@@ -41,6 +47,8 @@ class SampleConfig:
     def __post_init__(self) -> None:
         if self.bev_target not in ("hd_drivable", "osm_road"):
             raise InputError(f"data.bev_target must be 'hd_drivable' or 'osm_road', got {self.bev_target!r}")
+        if self.bev_buildings not in BEV_BUILDINGS:
+            raise InputError(f"data.bev_buildings must be one of {BEV_BUILDINGS}, got {self.bev_buildings!r}")
         if self.on_error not in ("raise", "skip"):
             raise InputError(f"data.on_error must be 'raise' or 'skip', got {self.on_error!r}")
         if min(self.image_size) <= 0:
@@ -80,7 +88,9 @@ class LocalizationDataset(Dataset):
         self.epoch = 0
         self.skipped: list[str] = []
         # Build the map rasters here, in the main process, so that loader workers inherit them.
-        maps.prepare({f.location for f in self.frames}, bev_grid, map_grid, cfg.bev_target)
+        maps.prepare(
+            {f.location for f in self.frames}, bev_grid, map_grid, cfg.bev_target, cfg.bev_buildings
+        )
 
     def set_epoch(self, epoch: int) -> None:
         """Training randomness depends on (seed, epoch, index): a resumed run sees the same samples."""
@@ -132,7 +142,7 @@ class LocalizationDataset(Dataset):
         )
         h_gt = relative_pose_to_homography(rel, self.bev_grid, self.map_grid)
         tiles = self.maps.sample_tiles(
-            frame.location, prior, gt, self.bev_grid, self.map_grid, self.cfg.bev_target
+            frame.location, prior, gt, self.bev_grid, self.map_grid, self.cfg.bev_target, self.cfg.bev_buildings
         )
         f32 = lambda a: torch.as_tensor(np.asarray(a), dtype=torch.float32)  # noqa: E731
         return {

@@ -39,12 +39,15 @@ class Frame:
 
 @dataclass
 class LocationMaps:
-    """Map sources of one location: the SD (OSM) map and, if the dataset has one, HD drivable polygons."""
+    """Map sources of one location: the SD (OSM) map and, if the dataset has them, HD drivable polygons
+    and the true world's roads and buildings (``truth_path``, synthetic data only: an OSM file without
+    the SD map's errors, in the same frame as the ego poses, never shifted by ``offset_m``)."""
 
     osm_path: Path
     origin: str  # a holo.osm.resolve_origin spec: built-in city name or "LAT,LON"
     offset_m: tuple[float, float] = (0.0, 0.0)
     hd_drivable: list[shapely.Polygon] = field(default_factory=list)
+    truth_path: Path | None = None
 
 
 class DatasetAdapter(Protocol):

@@ -22,6 +22,10 @@ from holo.errors import InputError
 
 CAMERAS = ("CAM_FRONT_LEFT", "CAM_FRONT", "CAM_FRONT_RIGHT", "CAM_BACK_LEFT", "CAM_BACK", "CAM_BACK_RIGHT")
 OSM_SUFFIXES = (".osm.pbf", ".osm", ".osm.bz2")
+#: ``corrected`` subtracts a synthetic SD map's recorded constant drift, as the paper corrects each
+#: nuScenes city's OSM drift with a constant (no method can observe a constant shift in one tile);
+#: ``uncorrected`` keeps it, as a robustness setting. Real data always gets the built-in corrections.
+SDMAP_DRIFT = ("corrected", "uncorrected")
 
 
 def quaternion_yaw(q_wxyz) -> float:
@@ -39,7 +43,11 @@ class NuScenesAdapter:
         version: str = "v1.0-trainval",
         osm_dir: str | Path | None = None,
         cameras: tuple[str, ...] = CAMERAS,
+        sdmap_drift: str = "corrected",
     ) -> None:
+        if sdmap_drift not in SDMAP_DRIFT:
+            raise InputError(f"data.sdmap_drift must be one of {SDMAP_DRIFT}, got {sdmap_drift!r}")
+        self.sdmap_drift = sdmap_drift
         self.dataroot = Path(dataroot)
         self.version = version
         self.osm_dir = Path(osm_dir) if osm_dir else None
@@ -132,7 +140,16 @@ class NuScenesAdapter:
                 raise InputError(f"{self.dataroot}/holo/meta.json has no location '{location}'")
             entry = locs[location]
             lat, lon = entry["origin"][:2]
-            maps = LocationMaps(osm_path=self.dataroot / entry["sdmap"], origin=f"{lat!r},{lon!r}")
+            offset = (0.0, 0.0)
+            if self.sdmap_drift == "corrected":
+                dx, dy = (entry.get("error_model") or {}).get("drift_m", (0.0, 0.0))
+                offset = (-float(dx), -float(dy))
+            maps = LocationMaps(
+                osm_path=self.dataroot / entry["sdmap"],
+                origin=f"{lat!r},{lon!r}",
+                offset_m=offset,
+                truth_path=self.dataroot / entry["truth"] if entry.get("truth") else None,
+            )
         else:
             maps = LocationMaps(osm_path=self._find_osm(location), origin=location)
         if not maps.osm_path.is_file():

@@ -25,7 +25,7 @@ from holo.synth.nuscenes_writer import (
 )
 from holo.synth.render import Renderer, ground_raster
 from holo.synth.rig import nuscenes_rig
-from holo.synth.sdmap import ErrorModel, write_sdmap
+from holo.synth.sdmap import TRUE_WORLD, ErrorModel, write_sdmap
 from holo.synth.trajectory import DriveConfig, Trajectory, drive
 from holo.synth.world import CLASSES, World, car_footprints
 
@@ -273,6 +273,10 @@ def generate(
         )
         sd_rel = f"holo/sdmap/{location}.osm"
         errors = write_sdmap(world, origin, stage / sd_rel, cfg.error_model, _scene_rng(cfg.seed, 3))
+        # The true world's roads and buildings, error-free: the oracle BEV and true-world building
+        # targets come from it (the SD map above is what a localizer is given).
+        truth_rel = f"holo/truth/{location}.osm"
+        write_sdmap(world, origin, stage / truth_rel, TRUE_WORLD, _scene_rng(cfg.seed, 4))
         write_json(
             stage / "holo" / "splits.json",
             {"train": names[: len(names) - n_val], "val": names[len(names) - n_val :]},
@@ -291,6 +295,7 @@ def generate(
                     location: {
                         "origin": [origin[0], origin[1]],
                         "sdmap": sd_rel,
+                        "truth": truth_rel,
                         "error_model": errors,
                         "world": world_info or {},
                     }

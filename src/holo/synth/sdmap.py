@@ -44,6 +44,10 @@ class ErrorModel:
                 raise InputError(f"error model: {name} must be in [0, 1), got {getattr(self, name)}")
 
 
+#: No errors at all: the true world written in the SD map's format.
+TRUE_WORLD = ErrorModel(drift_m=(0.0, 0.0), drift_sigma_m=0.0, jitter_m=0.0, drop_roads=0.0, drop_buildings=0.0)
+
+
 def _node_key(xy: np.ndarray) -> list[tuple[float, float]]:
     return [(round(float(x), 3), round(float(y), 3)) for x, y in xy]
 

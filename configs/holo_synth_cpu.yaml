@@ -18,9 +18,9 @@ model:
   feature_dim: 32
   n_classes: 2
   image_backbone:
-    name: efficientnet-b0
+    name: efficientnet-lite0   # its ImageNet weights ship in a PyPI package (offline)
     channels: 128
-    weights: null
+    weights: packaged
   lift:
     depth: [4.0, 27.0, 1.0]
     z_range: [-10.0, 10.0]
@@ -51,6 +51,7 @@ loss:
   pos_weight: 2.13
   translation_norm: squared
   semantic_terms: [bev, map]  # BCE terms in the loss (the paper's loss ablation drops map, then both)
+  lambda_corner: 10.0         # holo's addition (IHN's corner loss, map px); 0 = the paper's loss
 
 train:
   batch_size: 4

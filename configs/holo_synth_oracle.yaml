@@ -51,6 +51,7 @@ loss:
   pos_weight: 2.13
   translation_norm: squared
   semantic_terms: [bev, map]  # BCE terms in the loss (the paper's loss ablation drops map, then both)
+  lambda_corner: 10.0         # holo's addition (IHN's corner loss, map px); 0 = the paper's loss
 
 train:
   batch_size: 4

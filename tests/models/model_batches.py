@@ -11,7 +11,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from holo import config as holo_config
 from holo.config import grids
-from holo.geometry import SE2, apply_homography, relative_pose_to_homography
+from holo.geometry import SE2, apply_homography, homography_to_corners, relative_pose_to_homography
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
@@ -100,4 +100,5 @@ def make_batch(
         "bev_target": bev_target,
         "pose_gt_tile": rel,
         "H_gt": h_gt,
+        "corners_gt": homography_to_corners(h_gt, bev.corners_px()),
     }

@@ -55,3 +55,14 @@ def test_lite0_loads_its_packaged_imagenet_weights():
     assert net(torch.randn(1, 3, 64, 176)).shape == (1, 16, 4, 11)
     with pytest.raises(InputError, match="no packaged weights"):
         ImageBackbone("efficientnet-b0", 16, weights="packaged")
+
+
+def test_backbones_renormalise_imagenet_input_to_their_weights_convention():
+    """Batches are ImageNet-normalised; the Lite0 weights expect (x - 127) / 128 of 0..255 pixels."""
+    mean, std = torch.tensor([0.485, 0.456, 0.406]), torch.tensor([0.229, 0.224, 0.225])
+    rgb01 = torch.tensor([0.0, 0.5, 1.0]).view(1, 1, 3).expand(3, 3, 3).permute(2, 0, 1)[None]
+    x = (rgb01 - mean.view(1, 3, 1, 1)) / std.view(1, 3, 1, 1)
+    lite = ImageBackbone("efficientnet-lite0", 8)
+    torch.testing.assert_close(x * lite.in_scale + lite.in_shift, (rgb01 * 255 - 127) / 128)
+    b0 = ImageBackbone("efficientnet-b0", 8)
+    torch.testing.assert_close(x * b0.in_scale + b0.in_shift, x)

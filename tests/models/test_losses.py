@@ -42,13 +42,41 @@ def test_pose_terms_are_gamma_weighted_l2_squared_and_wrapped_l1():
     last = torch.tensor([[0.0, 1.0, math.pi - 0.01]])  # 1 m off, exact yaw
     loss = HoloLoss(lambda_sem=0.0, lambda_trans=1.0, lambda_ori=10.0, gamma=0.85)
     _, terms = loss(outputs([first, last], 1), targets(gt, 1))
+    deg = math.degrees(0.02)  # the yaw term is in degrees, as in the authors' loss
     torch.testing.assert_close(
-        terms["pose"], torch.tensor(0.85 * (25.0 + 10 * 0.02) + 1.0 * 1.0), atol=1e-4, rtol=0
+        terms["pose"], torch.tensor(0.85 * (25.0 + 10 * deg) + 1.0 * 1.0), atol=1e-3, rtol=0
     )
     torch.testing.assert_close(terms["yaw_err_deg/0"], torch.tensor(math.degrees(0.02)), atol=1e-3, rtol=0)
     torch.testing.assert_close(terms["pos_err_m/0"], torch.tensor(5.0))
     _, terms = HoloLoss(lambda_sem=0.0, translation_norm="euclidean")(outputs([first], 1), targets(gt, 1))
-    torch.testing.assert_close(terms["pose"], torch.tensor(5.0 + 10 * 0.02), atol=1e-4, rtol=0)
+    torch.testing.assert_close(terms["pose"], torch.tensor(5.0 + 10 * deg), atol=1e-3, rtol=0)
+
+
+def test_one_degree_of_yaw_costs_lambda_ori_and_pulls_as_hard_as_metres():
+    """The radians bug: yaw weighted 57x less, so its gradient vanished next to translation's."""
+    gt = torch.zeros(1, 3)
+    pose = torch.tensor([[1.0, 0.0, math.radians(1.0)]], requires_grad=True)
+    loss = HoloLoss(lambda_sem=0.0, lambda_trans=1.0, lambda_ori=10.0, translation_norm="euclidean")
+    total, _ = loss(outputs([pose], 1), targets(gt, 1))
+    torch.testing.assert_close(total, torch.tensor(1.0 + 10.0), atol=1e-4, rtol=0)
+    total.backward()
+    # d/d(yaw rad) = 10 * 180/pi per radian, vs 1 per metre for translation.
+    assert pose.grad[0, 2] == pytest.approx(10 * 180 / math.pi, rel=1e-4)
+
+
+def test_corner_term_is_gamma_weighted_mean_corner_distance_and_optional():
+    gt = torch.zeros(1, 3)
+    corners_gt = torch.tensor([[[0.0, 0.0], [10.0, 0.0], [0.0, 10.0], [10.0, 10.0]]])
+    off = corners_gt + torch.tensor([3.0, 4.0])  # every corner 5 px off
+    out = outputs([gt.clone(), gt.clone()], 1) | {"corners": [off, corners_gt.clone()]}
+    batch = targets(gt, 1) | {"corners_gt": corners_gt}
+    _, terms = HoloLoss(lambda_sem=0.0, lambda_corner=2.0, gamma=0.5)(out, batch)
+    torch.testing.assert_close(terms["pose"], torch.tensor(0.5 * 2.0 * 5.0))
+    assert terms["corner_err_px/0"] == pytest.approx(5.0) and terms["corner_err_px/1"] == 0
+    _, terms = HoloLoss(lambda_sem=0.0)(out, batch)  # the paper's loss: no corner term
+    assert terms["pose"] == 0 and "corner_err_px/0" not in terms
+    with pytest.raises(InputError, match="corners_gt"):
+        HoloLoss(lambda_corner=1.0)(out, targets(gt, 1))
 
 
 def test_loss_gradients_reach_the_poses():

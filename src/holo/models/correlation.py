@@ -19,14 +19,19 @@ from holo.models.backbones import conv_bn_relu, resnet_layer
 
 
 class SiameseEncoder(nn.Module):
-    """Shared-weight ResNet encoder: [B, C, H, W] -> [B, D, H/4, W/4] (two stride-2 stages, 1x1 proj)."""
+    """Shared-weight ResNet encoder: [B, C, H, W] -> [B, D, H/4, W/4] (two stride-2 stages, 1x1 proj).
 
-    def __init__(self, in_channels: int, out_channels: int, width: int = 64) -> None:
+    Instance norm by default (as IHN and the authors): one encoder sees both BEV and map features, so
+    batch norm's running statistics would mix two distributions and eval mode would differ from
+    training (a batch overfit to 1.3 m in train mode scored 7.7 m in eval mode with batch norm).
+    """
+
+    def __init__(self, in_channels: int, out_channels: int, width: int = 64, norm: str = "instance") -> None:
         super().__init__()
         self.net = nn.Sequential(
-            conv_bn_relu(in_channels, width, 3, 2),
-            resnet_layer(width, width),
-            resnet_layer(width, 2 * width, stride=2),
+            conv_bn_relu(in_channels, width, 3, 2, norm),
+            resnet_layer(width, width, norm=norm),
+            resnet_layer(width, 2 * width, stride=2, norm=norm),
             nn.Conv2d(2 * width, out_channels, 1),
         )
 

@@ -1,7 +1,8 @@
 """HOLO's homography-guided pose estimator: correlation computed once, then N cheap lookup iterations.
 
 Each iteration projects the centres of the BEV feature grid into the map feature grid with the current
-(detached, as in RAFT/IHN) homography, looks up a (2r+1)^2 window of both correlation levels there,
+homography (detached by default, as in RAFT; ``detach_lookup: false`` lets the gradient flow through
+the lookup coordinates, as the authors' code and IHN do), looks up a (2r+1)^2 window of both correlation levels there,
 appends the projected-coordinate offset from the prior (2 channels) and lets the head update the
 estimate. Only the head runs per iteration, which is why the marginal cost of an iteration is small.
 """
@@ -47,6 +48,8 @@ class CorrelationEstimator(nn.Module):
         head: str = "homography",
         translation_scale_m: float = 30.0,
         yaw_scale_rad: float = 0.5,
+        encoder_norm: str = "instance",
+        detach_lookup: bool = True,
     ) -> None:
         super().__init__()
         if iterations < 1:
@@ -56,7 +59,8 @@ class CorrelationEstimator(nn.Module):
         if self.map_feat.height % 2 ** (levels - 1) or self.map_feat.width % 2 ** (levels - 1):
             raise ValueError(f"map feature grid {self.map_feat} cannot be pooled into {levels} levels")
         self.radius, self.levels, self.iterations = radius, levels, iterations
-        self.encoder = SiameseEncoder(feature_dim, corr_dim, encoder_width)
+        self.encoder = SiameseEncoder(feature_dim, corr_dim, encoder_width, encoder_norm)
+        self.detach_lookup = detach_lookup
         in_ch = levels * (2 * radius + 1) ** 2 + 2
         hw = (self.bev_feat.height, self.bev_feat.width)
         if head == "homography":
@@ -85,7 +89,7 @@ class CorrelationEstimator(nn.Module):
             x0 = self.project(state.h)
         for _ in range(self.iterations):
             with float32_region(phi_bev):
-                x = self.project(state.h.detach())
+                x = self.project(state.h.detach() if self.detach_lookup else state.h)
                 feats = torch.cat([lookup(pyramid, x, self.radius), (x - x0).permute(0, 3, 1, 2)], 1)
             state = self.head(feats, state)
             states.append(state)

@@ -22,7 +22,7 @@ from holo.models.estimator import CorrelationEstimator
 from holo.models.holo_ca import CrossAttentionEstimator
 from holo.models.map_encoder import MapEncoder
 
-MODEL_NAMES = ("holo", "holo_ca")
+MODEL_NAMES = ("holo", "holo_ca", "template")
 
 
 class HOLO(nn.Module):
@@ -77,6 +77,10 @@ def build_model(cfg: DictConfig) -> nn.Module:
     name = m.get("name", "holo")
     if name not in MODEL_NAMES:
         raise InputError(f"config field 'model.name' is {name!r}, expected one of {list(MODEL_NAMES)}")
+    if name == "template":  # non-learned exhaustive search (holo.models.template)
+        from holo.models.template import build_template
+
+        return build_template(cfg, bev_grid, map_grid)
     dim = int(require(cfg, "model.feature_dim"))
     n_classes = int(m.get("n_classes", 2))
     mode = m.get("bev_input", "camera")
@@ -118,6 +122,8 @@ def build_model(cfg: DictConfig) -> nn.Module:
                 encoder_width=int(est.encoder_width),
                 radius=int(est.radius),
                 levels=int(est.levels),
+                encoder_norm=str(est.get("encoder_norm", "instance")),
+                detach_lookup=bool(est.get("detach_lookup", True)),
                 **head_kwargs,
             )
         else:

@@ -1,11 +1,18 @@
 """HOLO's training loss (paper, Sec. 3.6): semantic BCE on BEV and map plus per-iteration pose terms.
 
-    L = λ_sem (BCE_bev + BCE_map) + Σ_i γ^(N-i-1) (λ_trans ||t̂_i - t||² + λ_ori |wrap(θ̂_i - θ)|)
+    L = λ_sem (BCE_bev + BCE_map) + Σ_i γ^(N-i-1) (λ_trans ||t̂_i - t||² + λ_ori |wrap(θ̂_i - θ)|
+                                                  + λ_corner mean_k ||ĉ_ik - c_k||)
 
 with the paper's weights λ_sem = 1000, λ_trans = 1, λ_ori = 10 and γ = 0.85 (HC-Net's iteration
-weighting). Translation is in metres and yaw in radians, both in the tile frame. ``semantic_terms``
-selects which BCE terms count (the paper's loss ablation drops the map term, then both); both are
-always logged.
+weighting). Translation is in metres and the yaw error in **degrees** (as in the authors' public
+loss: in radians the yaw term would be 57x weaker and, under gradient clipping, training follows the
+translation alone), both in the tile frame. ``semantic_terms`` selects which BCE terms count (the
+paper's loss ablation drops the map term, then both); both are always logged.
+
+The corner term is holo's addition (IHN's gamma-weighted 4-corner loss, not in the paper; weight
+λ_corner, 0 = the paper's loss): the pose supervises 3 of the homography's 8 degrees of freedom, and
+without it the predicted BEV footprint shrinks over the iterations, so later lookups sample the
+correlation in the wrong places. ``c_k`` are the true BEV corners in map-tile pixels (``corners_gt``).
 """
 
 from __future__ import annotations
@@ -38,6 +45,7 @@ class HoloLoss(nn.Module):
         pos_weight: float = 2.13,
         translation_norm: str = "squared",
         semantic_terms: tuple[str, ...] = SEMANTIC_TERMS,
+        lambda_corner: float = 0.0,
     ) -> None:
         super().__init__()
         unknown = set(semantic_terms) - set(SEMANTIC_TERMS)
@@ -57,6 +65,9 @@ class HoloLoss(nn.Module):
             gamma,
         )
         self.translation_norm = translation_norm
+        if not lambda_corner >= 0:
+            raise ValueError(f"loss.lambda_corner must be >= 0, got {lambda_corner}")
+        self.lambda_corner = lambda_corner
         self.register_buffer("pos_weight", torch.tensor(float(pos_weight)), persistent=False)
 
     def bce(self, logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -76,14 +87,22 @@ class HoloLoss(nn.Module):
         terms["bce_bev"], terms["bce_map"] = bce_bev, bce_map
         n = len(out["pose_tile"])
         pose_loss = total.new_zeros(())
+        use_corners = self.lambda_corner > 0 and "corners" in out
+        if use_corners and "corners_gt" not in batch:
+            raise InputError("loss.lambda_corner > 0 needs batch['corners_gt'] [B, 4, 2] (map-tile pixels)")
         for i, pose in enumerate(out["pose_tile"]):
             err_xy = (pose[:, :2].float() - gt[:, :2]).norm(dim=-1)
-            err_yaw = angle_diff(pose[:, 2].float(), gt[:, 2]).abs()
+            err_yaw_deg = angle_diff(pose[:, 2].float(), gt[:, 2]).abs() * (180.0 / math.pi)
             trans = err_xy.square() if self.translation_norm == "squared" else err_xy
             w = self.gamma ** (n - i - 1)
-            pose_loss = pose_loss + w * (self.lambda_trans * trans.mean() + self.lambda_ori * err_yaw.mean())
+            step = self.lambda_trans * trans.mean() + self.lambda_ori * err_yaw_deg.mean()
+            if use_corners:
+                corner_err = (out["corners"][i].float() - batch["corners_gt"].float()).norm(dim=-1).mean()
+                step = step + self.lambda_corner * corner_err
+                terms[f"corner_err_px/{i}"] = corner_err
+            pose_loss = pose_loss + w * step
             terms[f"pos_err_m/{i}"] = err_xy.mean()
-            terms[f"yaw_err_deg/{i}"] = err_yaw.mean() * (180.0 / math.pi)
+            terms[f"yaw_err_deg/{i}"] = err_yaw_deg.mean()
         terms["pose"] = pose_loss
         total = total + pose_loss
         terms["total"] = total
@@ -102,6 +121,7 @@ def build_loss(cfg: DictConfig) -> HoloLoss:
             pos_weight=float(c.pos_weight),
             translation_norm=str(c.get("translation_norm", "squared")),
             semantic_terms=tuple(str(t) for t in c.get("semantic_terms", SEMANTIC_TERMS)),
+            lambda_corner=float(c.get("lambda_corner", 0.0)),
         )
     except ValueError as exc:
         raise InputError(f"config: {exc}") from exc

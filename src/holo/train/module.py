@@ -162,5 +162,7 @@ class HoloModule(L.LightningModule):
             total_steps=int(t.steps),
             pct_start=max(float(t.get("pct_start", 0.05)), 2.0 / int(t.steps)),  # >= 1 warm-up step
             anneal_strategy=str(t.get("anneal_strategy", "linear")),
+            # The authors turn momentum cycling off; cycling would vary AdamW's beta1 over the run.
+            cycle_momentum=bool(t.get("cycle_momentum", False)),
         )
         return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}

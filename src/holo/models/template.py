@@ -1,0 +1,425 @@
+"""A non-learned baseline: exhaustive search of the BEV semantics over the map tile (``model.name: template``).
+
+For every candidate yaw in the prior's range the BEV class probabilities are rotated and resampled to
+the map resolution (one ``grid_sample`` for all yaws), and every translation of the tile is scored at
+once by FFT cross-correlation with a per-class log-likelihood ratio:
+
+    LLR(pose) = Σ_c Σ_u fp(u) [p_c(u) log(q_c/π_c) + (1 - p_c(u)) log((1 - q_c)/(1 - π_c))]
+              = Σ_c corr(A_c, p_c fp) + corr(Σ_c B_c, fp),
+    A_c = logit q_c - logit π_c,   B_c = log(1 - q_c) - log(1 - π_c),
+
+with p the BEV probability, fp the BEV footprint (both rotated to the candidate yaw), q_c(u) the
+probability that BEV class c is present given the map around tile pixel u, and π_c its marginal. A and
+B vanish outside the tile, so pixels there contribute 0. q_c depends on the distance of u to the map's
+class-c pixels, in bands (roads: the OSM centre lines, whose drivable area reaches metres beyond them;
+buildings: inside or near a footprint). The best candidate is refined to sub-pixel and sub-step by
+parabolas through its neighbours. Outputs follow docs/model.md (one iteration); see docs/model.md,
+"Template matcher", for the config keys.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+from omegaconf import DictConfig, OmegaConf
+from torch import nn
+
+from holo.errors import InputError
+from holo.geometry import SE2, GridSpec, apply_homography, homography_to_corners, relative_pose_to_homography
+
+#: Clamp of probabilities before logs, so 0/1 oracle masks give finite logits.
+EPS = 1e-4
+
+
+@dataclass(frozen=True)
+class ClassModel:
+    """P(BEV class | map) as a step function of the distance to the map's pixels of that class.
+
+    ``probs[k]`` holds where the distance to the nearest map pixel is at most ``bands_m[k]`` (and more
+    than the previous band); ``probs[-1]`` beyond the last band. ``marginal`` is π, the null model.
+    """
+
+    bands_m: tuple[float, ...]
+    probs: tuple[float, ...]
+    marginal: float
+
+    def __post_init__(self) -> None:
+        if len(self.probs) != len(self.bands_m) + 1:
+            raise InputError(
+                f"template class model: {len(self.bands_m)} bands need {len(self.bands_m) + 1} probs"
+            )
+        if any(b < 0 for b in self.bands_m) or list(self.bands_m) != sorted(self.bands_m):
+            raise InputError(f"template class model: bands_m must be increasing and >= 0, got {self.bands_m}")
+        if not all(0.0 < p < 1.0 for p in (*self.probs, self.marginal)):
+            raise InputError("template class model: probs and marginal must lie in (0, 1)")
+
+
+#: Defaults estimated on the training split of the synthetic Helsinki benchmark (docs/model.md):
+#: drivable area vs distance to the OSM centre line, true buildings vs the SD map's buildings.
+DEFAULT_ROAD = ClassModel(bands_m=(2.0, 4.0, 6.0, 9.0), probs=(0.9, 0.75, 0.4, 0.15, 0.03), marginal=0.2)
+DEFAULT_BUILDING = ClassModel(bands_m=(0.0, 2.0), probs=(0.85, 0.3, 0.04), marginal=0.25)
+
+
+def _good_fft_size(n: int) -> int:
+    """Smallest m >= n whose prime factors are 2, 3 and 5 (fast for pocketfft)."""
+    m = n
+    while True:
+        k = m
+        for p in (2, 3, 5):
+            while k % p == 0:
+                k //= p
+        if k == 1:
+            return m
+        m += 1
+
+
+def _template_size(half_m: float, map_px: int, mpp: float) -> int:
+    """Template side in map pixels covering ±half_m with a pixel to spare, of the same parity as the map."""
+    k = math.ceil(2 * half_m / mpp) + 2
+    return k + (k - map_px) % 2
+
+
+def _box_kernel(ratio: float) -> torch.Tensor:
+    """1-D weights of a box ``ratio`` pixels wide, centred on a pixel, integrated over each pixel."""
+    if ratio <= 1.0 + 1e-6:
+        return torch.ones(1)
+    half = math.ceil(ratio / 2 - 0.5 - 1e-6)
+    d = torch.arange(-half, half + 1, dtype=torch.float64)
+    w = (
+        torch.minimum(d + 0.5, torch.tensor(ratio / 2)) - torch.maximum(d - 0.5, torch.tensor(-ratio / 2))
+    ).clamp(min=0)
+    return (w / w.sum()).float()
+
+
+def _disk_dilate(mask: torch.Tensor, radius_px: float) -> torch.Tensor:
+    """[B, 1, H, W] 0/1 -> 1 where a mask pixel lies within ``radius_px`` (centre to centre)."""
+    r = math.floor(radius_px)
+    if r < 1:
+        return mask
+    d = torch.arange(-r, r + 1, dtype=mask.dtype, device=mask.device)
+    kernel = ((d[:, None] ** 2 + d[None, :] ** 2) <= radius_px**2 + 1e-6).to(mask.dtype)
+    return (F.conv2d(mask, kernel[None, None], padding=r) > 0.5).to(mask.dtype)
+
+
+def _parabola(s_minus: torch.Tensor, s0: torch.Tensor, s_plus: torch.Tensor) -> torch.Tensor:
+    """Offset in [-0.5, 0.5] of the vertex of the parabola through three samples; 0 where not a maximum."""
+    den = s_minus - 2 * s0 + s_plus
+    ok = torch.isfinite(s_minus) & torch.isfinite(s_plus) & (den < 0)
+    off = 0.5 * (s_minus - s_plus) / torch.where(ok, den, torch.ones_like(den))
+    return torch.where(ok, off.clamp(-0.5, 0.5), torch.zeros_like(off))
+
+
+class TemplateMatcher(nn.Module):
+    """Exhaustive BEV-to-map search; ``forward(batch)`` -> the output dict of docs/model.md.
+
+    ``bev`` is None for the oracle (``batch['bev_target']`` as probabilities), else a BEV perception
+    module whose ``bev_logits`` (sigmoid) are matched.
+    """
+
+    def __init__(
+        self,
+        bev_grid: GridSpec,
+        map_grid: GridSpec,
+        noise_m: float,
+        noise_deg: float,
+        road: ClassModel = DEFAULT_ROAD,
+        building: ClassModel = DEFAULT_BUILDING,
+        yaw_step_deg: float = 1.0,
+        yaw_margin_deg: float = 3.0,
+        translation_margin_m: float = 3.0,
+        yaw_chunk: int = 16,
+        bev: nn.Module | None = None,
+    ) -> None:
+        super().__init__()
+        if not yaw_step_deg > 0 or yaw_margin_deg < 0 or translation_margin_m < 0 or yaw_chunk < 1:
+            raise InputError("model.template: yaw_step_deg must be > 0, margins >= 0, yaw_chunk >= 1")
+        self.bev_grid, self.map_grid = bev_grid, map_grid
+        self.classes = (road, building)
+        self.bev = bev
+        self.yaw_chunk = yaw_chunk
+        self.yaw_step = math.radians(yaw_step_deg)
+        n_yaw = math.ceil((noise_deg + yaw_margin_deg) / yaw_step_deg - 1e-9)
+        self.register_buffer(
+            "yaws", torch.arange(-n_yaw, n_yaw + 1, dtype=torch.float64) * self.yaw_step, False
+        )
+        # Translations: a disk that holds every offset of a ±noise_m-per-axis prior, whatever its yaw.
+        self.radius_m = noise_m * math.sqrt(2.0) + translation_margin_m
+        r = min(math.ceil(self.radius_m / map_grid.mpp), map_grid.height // 2, map_grid.width // 2)
+        self.shift_px = r
+        # Template (rotated BEV at map resolution): big enough for the BEV at any candidate yaw, with the
+        # map's parity so that integer shifts put template pixel centres on tile pixel centres.
+        c, s = self.yaws.cos().abs(), self.yaws.sin().abs()
+        half_f = float((c * bev_grid.height_m + s * bev_grid.width_m).max()) / 2
+        half_l = float((s * bev_grid.height_m + c * bev_grid.width_m).max()) / 2
+        self.tpl_hw = (
+            _template_size(half_f, map_grid.height, map_grid.mpp),
+            _template_size(half_l, map_grid.width, map_grid.mpp),
+        )
+        # Anti-aliasing: the BEV is box-filtered to the (coarser) map resolution before resampling.
+        self.register_buffer("box", _box_kernel(map_grid.mpp / bev_grid.mpp), False)
+        # FFT size: no circular wrap-around for any searched shift (see ``scores``).
+        (kh, kw), (hm, wm) = self.tpl_hw, (map_grid.height, map_grid.width)
+        self.offset = ((hm - kh) // 2, (wm - kw) // 2)
+        self.fft_hw = tuple(
+            _good_fft_size(max(k, size, k + o + r, size - (o - r)))
+            for k, o, size in ((kh, self.offset[0], hm), (kw, self.offset[1], wm))
+        )
+        self.register_buffer("sample_grid", self._sample_grid(), False)
+
+    def _sample_grid(self) -> torch.Tensor:
+        """[n_yaw, Kh, Kw, 2] normalised BEV coordinates of the template's pixel centres."""
+        (kh, kw), mpp = self.tpl_hw, self.map_grid.mpp
+        dv = torch.arange(kh, dtype=torch.float64) + 0.5 - kh / 2.0  # template px from its centre
+        du = torch.arange(kw, dtype=torch.float64) + 0.5 - kw / 2.0
+        dv, du = torch.meshgrid(dv, du, indexing="ij")
+        df, dl = -dv * mpp, -du * mpp  # tile-frame metres from the ego position
+        c, s = torch.cos(self.yaws)[:, None, None], torch.sin(self.yaws)[:, None, None]
+        f, l = c * df + s * dl, -s * df + c * dl  # R(-yaw): into the ego (BEV) frame
+        g = self.bev_grid
+        u, v = g.width / 2.0 - l / g.mpp, g.height / 2.0 - f / g.mpp
+        return torch.stack([2 * u / g.width - 1, 2 * v / g.height - 1], -1).float()
+
+    def band_levels(self, map_input: torch.Tensor) -> torch.Tensor:
+        """[B, 2, Hm, Wm] map input -> [B, 2, Hm, Wm] long: per class, the index of the pixel's band."""
+        out = []
+        for ch, cm in enumerate(self.classes):
+            m = (map_input[:, ch : ch + 1].float() > 0.5).float()
+            level = torch.full(m.shape, len(cm.bands_m), dtype=torch.long, device=m.device)
+            # Widest band first, so nearer bands overwrite it.
+            for k in reversed(range(len(cm.bands_m))):
+                level = level.masked_fill(_disk_dilate(m, cm.bands_m[k] / self.map_grid.mpp) > 0, k)
+            out.append(level)
+        return torch.cat(out, 1)
+
+    def map_probabilities(self, map_input: torch.Tensor) -> torch.Tensor:
+        """[B, 2, Hm, Wm] map input -> q [B, 2, Hm, Wm]: P(BEV class | map) per tile pixel."""
+        level = self.band_levels(map_input)
+        return torch.stack(
+            [torch.tensor(cm.probs, device=level.device)[level[:, c]] for c, cm in enumerate(self.classes)], 1
+        )
+
+    def _prefilter(self, bev_prob: torch.Tensor) -> torch.Tensor:
+        """[B, 2, Hb, Wb] -> [B, 3, Hb, Wb]: probabilities and footprint, box-filtered to the map resolution."""
+        src = torch.cat([bev_prob.float(), torch.ones_like(bev_prob[:, :1])], 1)
+        if self.box.numel() == 1:
+            return src
+        pad, (b, c, h, w) = self.box.numel() // 2, src.shape
+        # Separable, zero padding: the footprint's edge gets the same blur as the probabilities.
+        src = F.conv2d(src.reshape(b * c, 1, h, w), self.box.view(1, 1, -1, 1), padding=(pad, 0))
+        return F.conv2d(src, self.box.view(1, 1, 1, -1), padding=(0, pad)).reshape(b, c, h, w)
+
+    @torch.no_grad()
+    def fit_class_models(self, batches: Iterable[dict[str, torch.Tensor]]) -> tuple[ClassModel, ClassModel]:
+        """Maximum-likelihood ``probs`` and ``marginal`` of both classes for the current bands.
+
+        Each batch needs ``map``, ``H_gt`` and ``bev_target`` (oracle) or the BEV model's inputs: the BEV is
+        projected into the tile at the true pose and its probability averaged per band over the footprint.
+        """
+        n_levels = [len(cm.bands_m) + 1 for cm in self.classes]
+        hits = [torch.zeros(n, dtype=torch.float64) for n in n_levels]
+        count = [torch.zeros(n, dtype=torch.float64) for n in n_levels]
+        g = self.map_grid
+        for batch in batches:
+            src = self._prefilter(self.bev_probabilities(batch)[0])
+            uv = g.pixel_centers(torch.float64).reshape(1, -1, 2)
+            bev_uv = apply_homography(
+                torch.linalg.inv(batch["H_gt"].double()), uv.expand(src.shape[0], -1, -1)
+            )
+            b = self.bev_grid
+            norm = torch.stack([2 * bev_uv[..., 0] / b.width - 1, 2 * bev_uv[..., 1] / b.height - 1], -1)
+            vals = F.grid_sample(src, norm.view(-1, g.height, g.width, 2).float(), align_corners=False)
+            level, fp = self.band_levels(batch["map"][:, :2]), vals[:, 2].double()
+            for c in range(2):
+                # vals[:, c] is p * fp already (zeros outside the BEV); fp weighs the partial edge cells.
+                hits[c] += torch.bincount(level[:, c].flatten(), vals[:, c].double().flatten(), n_levels[c])
+                count[c] += torch.bincount(level[:, c].flatten(), fp.flatten(), n_levels[c])
+        fitted = []
+        for c, cm in enumerate(self.classes):
+            probs = (hits[c] / count[c].clamp(min=1e-9)).clamp(0.01, 0.99)
+            marginal = float((hits[c].sum() / count[c].sum().clamp(min=1e-9)).clamp(0.01, 0.99))
+            fitted.append(
+                ClassModel(cm.bands_m, tuple(round(float(v), 3) for v in probs), round(marginal, 3))
+            )
+        return fitted[0], fitted[1]
+
+    def bev_probabilities(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+        """(probabilities [B, 2, Hb, Wb], logits) of the BEV being matched."""
+        if self.bev is None:
+            p = batch["bev_target"].float()
+            pc = p.clamp(EPS, 1 - EPS)
+            return p, torch.log(pc) - torch.log1p(-pc)
+        _, logits = self.bev(batch)
+        return torch.sigmoid(logits.float()), logits
+
+    def check_batch(self, batch: dict[str, torch.Tensor]) -> None:
+        m, g = batch.get("map"), self.map_grid
+        if m is None or m.dim() != 4 or tuple(m.shape[-2:]) != (g.height, g.width) or m.shape[1] < 2:
+            got = None if m is None else tuple(m.shape)
+            raise InputError(f"batch['map'] must be [B, 2, {g.height}, {g.width}], got {got}")
+        key = "bev_target" if self.bev is None else "images"
+        if batch.get(key) is None:
+            raise InputError(f"the template matcher needs batch[{key!r}]")
+        if self.bev is None:
+            b = self.bev_grid
+            if tuple(batch["bev_target"].shape[-2:]) != (b.height, b.width):
+                raise InputError(
+                    f"batch['bev_target'] must be [B, 2, {b.height}, {b.width}], got {tuple(batch['bev_target'].shape)}"
+                )
+
+    def scores(self, bev_prob: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+        """LLR of every candidate: [B, n_yaw, 2r+1, 2r+1] (rows: shift in v, columns: in u); -inf off the disk."""
+        bsz = bev_prob.shape[0]
+        pi = torch.tensor([cm.marginal for cm in self.classes], dtype=q.dtype, device=q.device)[
+            None, :, None, None
+        ]
+        qc = q.clamp(EPS, 1 - EPS)
+        a = torch.log(qc) - torch.log1p(-qc) - (torch.log(pi) - torch.log1p(-pi))
+        b = (torch.log1p(-qc) - torch.log1p(-pi)).sum(1, keepdim=True)
+        map_fft = torch.fft.rfft2(torch.cat([a, b], 1), s=self.fft_hw)  # zero outside the tile
+        # BEV channels: p_road, p_building, footprint; multiplying by the footprint happens in the
+        # resampling (zeros padding), so one grid_sample gives p * fp and fp alike.
+        src = self._prefilter(bev_prob).reshape(1, bsz * 3, *bev_prob.shape[-2:])
+        r, (oh, ow), (kh, kw) = self.shift_px, self.offset, self.tpl_hw
+        sv = torch.arange(-r, r + 1, device=q.device)
+        rows, cols = (sv + oh) % self.fft_hw[0], (sv + ow) % self.fft_hw[1]
+        out = []
+        for grid in self.sample_grid.split(self.yaw_chunk):
+            k = grid.shape[0]
+            # All yaws of the chunk stacked along the output height: one sample, no copies of the BEV.
+            tpl = F.grid_sample(src, grid.reshape(1, k * kh, kw, 2), align_corners=False)
+            tpl = tpl.view(bsz, 3, k, kh, kw).permute(2, 1, 0, 3, 4)  # [k, 3, B, Kh, Kw]
+            tpl_fft = torch.fft.rfft2(tpl, s=self.fft_hw)
+            # corr[s] = Σ_i map[i + s] tpl[i]: the product with the conjugate, summed over the channels.
+            corr = torch.fft.irfft2((map_fft.transpose(0, 1)[None] * tpl_fft.conj()).sum(1), s=self.fft_hw)
+            out.append(corr[:, :, rows][:, :, :, cols])
+        score = torch.cat(out, 0).transpose(0, 1)  # [B, n_yaw, 2r+1, 2r+1]
+        dist = torch.hypot(sv[:, None].float(), sv[None, :].float()) * self.map_grid.mpp
+        return score.masked_fill(dist > self.radius_m + 1e-6, float("-inf"))
+
+    def refine(self, score: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Best candidate with parabolic sub-pixel / sub-step refinement.
+
+        Returns the relative pose [B, 3] (forward m, left m, yaw rad), its LLR [B], and the margin [B]
+        over the best candidate more than 3 map cells away at any yaw (a confidence).
+        """
+        bsz, _, ns, _ = score.shape
+        flat = score.reshape(bsz, -1)
+        best, idx = flat.max(1)
+        k, rem = idx // (ns * ns), idx % (ns * ns)
+        i, j = rem // ns, rem % ns
+        bi = torch.arange(bsz, device=score.device)
+        pad = F.pad(score, (1, 1, 1, 1), value=float("-inf"))  # neighbours outside the search: no fit
+        di = _parabola(pad[bi, k, i, j + 1], best, pad[bi, k, i + 2, j + 1])
+        dj = _parabola(pad[bi, k, i + 1, j], best, pad[bi, k, i + 1, j + 2])
+        # Yaw: the parabola through the best score over all shifts at the neighbouring yaws.
+        profile = F.pad(score.flatten(2).max(2).values, (1, 1), value=float("-inf"))
+        dk = _parabola(profile[bi, k], best, profile[bi, k + 2])
+        r = self.shift_px
+        uv = torch.stack(
+            [self.map_grid.width / 2.0 + (j - r) + dj, self.map_grid.height / 2.0 + (i - r) + di], -1
+        )
+        fl = self.map_grid.pixel_to_metric(uv.double())
+        yaw = self.yaws[k] + dk.double() * self.yaw_step
+        pose = torch.cat([fl, yaw[:, None]], -1).float()
+        # Runner-up: best score outside a 3-cell disk around the winner, over all yaws.
+        per_shift = score.max(1).values
+        sv = torch.arange(ns, device=score.device)
+        near = (sv[None, :, None] - i[:, None, None]) ** 2 + (sv[None, None, :] - j[:, None, None]) ** 2 <= 9
+        second = per_shift.masked_fill(near, float("-inf")).flatten(1).max(1).values
+        margin = torch.where(torch.isfinite(second), best - second, torch.full_like(best, float("inf")))
+        return pose, best, margin
+
+    def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, Any]:
+        self.check_batch(batch)
+        bev_prob, bev_logits = self.bev_probabilities(batch)
+        q = self.map_probabilities(batch["map"][:, :2])
+        with torch.autocast(device_type=q.device.type, enabled=False):
+            score = self.scores(bev_prob.float(), q)
+            pose, best, margin = self.refine(score)
+        rel = SE2(pose.double())
+        h = relative_pose_to_homography(rel, self.bev_grid, self.map_grid).float()
+        corners = homography_to_corners(h, self.bev_grid.corners_px(device=h.device))
+        valid = torch.isfinite(best)
+        qc = q.clamp(EPS, 1 - EPS)
+        return {
+            "pose_tile": [pose],
+            "homography": [h],
+            "corners": [corners],
+            "valid": [valid],
+            "bev_logits": bev_logits,
+            "map_logits": torch.log(qc) - torch.log1p(-qc),  # the map model's belief, for the map IoU
+            "score": best,
+            "score_margin": margin,
+            # Monotone in the margin, in [0, 1]; rank correlations are what the evaluation reads.
+            "confidence": torch.where(torch.isinf(margin), torch.ones_like(margin), margin / (margin + 100.0)),
+        }
+
+
+def _class_model(section: DictConfig | None, default: ClassModel) -> ClassModel:
+    if section is None:
+        return default
+    return ClassModel(
+        bands_m=tuple(float(v) for v in section.get("bands_m", default.bands_m)),
+        probs=tuple(float(v) for v in section.get("probs", default.probs)),
+        marginal=float(section.get("marginal", default.marginal)),
+    )
+
+
+def _load_bev(path: str, bev_grid: GridSpec, image_size: tuple[int, ...]) -> nn.Module:
+    """The BEV perception part of a trained camera checkpoint, checked against this config's grid."""
+    from holo.config import grids
+    from holo.train.evaluate import load_checkpoint  # deferred: holo.train imports holo.models
+
+    module, saved = load_checkpoint(path)
+    bev = getattr(module.model, "bev", None)
+    if bev is None or getattr(bev, "mode", None) != "camera":
+        raise InputError(f"model.template.bev_checkpoint {path}: not a camera-BEV holo checkpoint")
+    if grids(saved)[0] != bev_grid:
+        raise InputError(
+            f"model.template.bev_checkpoint {path}: BEV grid {grids(saved)[0]} differs from {bev_grid}"
+        )
+    if tuple(bev.image_size) != tuple(image_size):
+        raise InputError(
+            f"model.template.bev_checkpoint {path}: image size {bev.image_size} differs from data.image_size {image_size}"
+        )
+    for p in bev.parameters():
+        p.requires_grad_(False)
+    return bev.eval()
+
+
+def build_template(cfg: DictConfig, bev_grid: GridSpec, map_grid: GridSpec) -> TemplateMatcher:
+    """The template matcher of ``cfg`` (``model.template``, ``model.bev_input``, ``data.noise_*``)."""
+    t = OmegaConf.select(cfg, "model.template", default=None) or OmegaConf.create({})
+    mode = OmegaConf.select(cfg, "model.bev_input", default="oracle")
+    ckpt = t.get("bev_checkpoint")
+    if mode not in ("camera", "oracle"):
+        raise InputError(f"config field 'model.bev_input' is {mode!r}, expected 'camera' or 'oracle'")
+    if (mode == "camera") != bool(ckpt):
+        raise InputError(
+            "model.name=template: model.bev_input=camera needs model.template.bev_checkpoint, oracle takes none"
+        )
+    bev = None
+    if ckpt:
+        bev = _load_bev(str(ckpt), bev_grid, tuple(int(v) for v in OmegaConf.select(cfg, "data.image_size")))
+    noise_m = OmegaConf.select(cfg, "data.noise_m", default=None)
+    noise_deg = OmegaConf.select(cfg, "data.noise_deg", default=None)
+    if noise_m is None or noise_deg is None:
+        raise InputError("model.name=template needs data.noise_m and data.noise_deg (the search range)")
+    return TemplateMatcher(
+        bev_grid,
+        map_grid,
+        float(noise_m),
+        float(noise_deg),
+        road=_class_model(t.get("road"), DEFAULT_ROAD),
+        building=_class_model(t.get("building"), DEFAULT_BUILDING),
+        yaw_step_deg=float(t.get("yaw_step_deg", 1.0)),
+        yaw_margin_deg=float(t.get("yaw_margin_deg", 3.0)),
+        translation_margin_m=float(t.get("translation_margin_m", 3.0)),
+        yaw_chunk=int(t.get("yaw_chunk", 16)),
+        bev=bev,
+    )

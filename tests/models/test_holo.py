@@ -157,25 +157,39 @@ def test_config_and_batch_errors_name_the_field():
         build_model(cfg)(batch)
 
 
+def eval_errors(model, batch) -> tuple[float, float]:
+    """Worst final-iteration position (m) and yaw (°) error of a batch, in eval mode."""
+    model.eval()
+    with torch.no_grad():
+        pose = model(batch)["pose_tile"][-1]
+    model.train()
+    gt = batch["pose_gt_tile"]
+    yaw = torch.remainder(pose[:, 2] - gt[:, 2] + math.pi, 2 * math.pi) - math.pi
+    return float((pose[:, :2] - gt[:, :2]).norm(dim=-1).max()), math.degrees(float(yaw.abs().max()))
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("name,batch_size", [("holo_synth_cpu.yaml", 2), ("holo_synth_oracle.yaml", 4)])
-def test_cpu_config_overfits_one_batch(name, batch_size):
-    """The loss of one fixed batch (BEV target = the map warped by H_gt) falls by >= 90 % in 300 steps."""
+def test_oracle_config_overfits_one_batch_in_eval_mode():
+    """Training on one batch (BEV target = the map warped by H_gt) must localize that batch in eval mode
+    to < 1 m and < 1°. A falling loss is not enough: the BCE terms alone satisfy it, and batch-norm
+    statistics shared by BEV and map features once made eval mode 7.7 m off where train mode was 1.3 m."""
     torch.manual_seed(0)
-    cfg = load_config(name)
-    model = build_model(cfg)
-    loss = build_loss(cfg)
-    batch = make_batch(cfg, batch=batch_size, exact_warp=True)
+    cfg = load_config("holo_synth_oracle.yaml")
+    model, loss = build_model(cfg), build_loss(cfg)
+    batch = make_batch(cfg, batch=2, exact_warp=True)
+    steps = 400
     opt = torch.optim.AdamW(model.parameters(), lr=1e-3)
-    first = last = math.inf
-    for step in range(300):
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps)
+    errors = (math.inf, math.inf)
+    for step in range(1, steps + 1):
         total, _ = loss(model(batch), batch)
         opt.zero_grad()
         total.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), float(cfg.train.grad_clip))
         opt.step()
-        first = float(total) if step == 0 else first
-        last = float(total)
-        if last <= 0.1 * first:
-            break
-    assert last <= 0.1 * first, f"loss {first:.1f} -> {last:.1f} after {step + 1} steps"
+        sched.step()
+        if step % 20 == 0:
+            errors = eval_errors(model, batch)
+            if errors[0] < 1.0 and errors[1] < 1.0:
+                break
+    assert errors[0] < 1.0 and errors[1] < 1.0, f"eval-mode errors {errors[0]:.2f} m, {errors[1]:.2f}° after {step} steps"

@@ -309,3 +309,37 @@ def test_no_car_overlaps_the_ego(busy_dataset):
         ego = car_footprints(ego_body_poses(np.array([[*ep["translation"][:2], yaw]])))[0]
         box = shapely.Polygon(nusc.get_box(ann["token"]).bottom_corners()[:2].T)
         assert not box.intersects(ego)
+
+
+def test_truth_map_is_the_world_without_errors(clear_dataset):
+    root, src, _ = clear_dataset
+    meta = json.loads((root / "holo" / "meta.json").read_text())
+    loc = meta["locations"][src.location]
+    lat, lon = loc["origin"]
+    truth = read_osm(root / loc["truth"], resolve_origin(f"{lat!r},{lon!r}"), progress=False)
+    assert len(truth.roads) == len(src.world.roads) and len(truth.buildings) == len(src.world.buildings)
+    got = np.concatenate([r.coords for r in truth.roads])[:, :2]
+    np.testing.assert_allclose(got, np.concatenate([r.coords for r in src.world.roads])[:, :2], atol=0.01)
+
+
+@pytest.mark.parametrize("drift", ["corrected", "uncorrected"])
+def test_sdmap_drift_correction_aligns_the_sdmap_with_the_world(clear_dataset, drift):
+    """With the recorded drift (3, -2) m corrected, SD-map buildings at the true pose match the true
+    world's (only the 0.2 m jitter remains); uncorrected, they are 3.6 m off."""
+    from holo.data.maps import MapProvider
+    from holo.data.nuscenes import NuScenesAdapter
+    from holo.geometry import GridSpec
+
+    root, src, _ = clear_dataset
+    adapter = NuScenesAdapter(root, "v1.0-holo", sdmap_drift=drift)
+    frame = adapter.frames("all")[0]
+    maps = MapProvider(adapter, root / "holo" / f"cache-{drift}")
+    grid = GridSpec(64, 64, 0.5)
+    sd = maps.raster(frame.location, "bev_osm", 0.5).tile(*frame.ego_pose, grid)[1] > 0.5
+    true = maps.raster(frame.location, "bev_truth", 0.5).tile(*frame.ego_pose, grid)[1] > 0.5
+    iou = (sd & true).sum() / max(1, (sd | true).sum())
+    assert (iou > 0.85) if drift == "corrected" else (iou < 0.7), iou
+    tiles = maps.sample_tiles(frame.location, frame.ego_pose, frame.ego_pose, grid, grid, "hd_drivable")
+    np.testing.assert_array_equal(tiles.bev_target[1] > 0.5, true)  # BEV buildings from the true world
+    sd_tiles = maps.sample_tiles(frame.location, frame.ego_pose, frame.ego_pose, grid, grid, "hd_drivable", "sdmap")
+    np.testing.assert_array_equal(sd_tiles.bev_target[1] > 0.5, sd)

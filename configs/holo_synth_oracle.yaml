@@ -42,6 +42,9 @@ model:
     decoder_width: 64
     translation_scale_m: 30.0
     yaw_scale_rad: 0.5236
+  coarse:                 # coarse-to-fine (holo's own): exhaustive search first, then the iterations
+    enabled: false
+    yaw_step_deg: 1.0
 
 loss:
   lambda_sem: 1000.0

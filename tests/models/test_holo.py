@@ -193,3 +193,37 @@ def test_oracle_config_overfits_one_batch_in_eval_mode():
             if errors[0] < 1.0 and errors[1] < 1.0:
                 break
     assert errors[0] < 1.0 and errors[1] < 1.0, f"eval-mode errors {errors[0]:.2f} m, {errors[1]:.2f}° after {step} steps"
+
+
+def test_iterations_start_from_the_coarse_estimate():
+    """With ``init_pose`` the first iteration refines that estimate, not the prior: a head that predicts
+    no displacement returns it unchanged."""
+    cfg = load_config("holo_synth_oracle.yaml")
+    model = build_model(cfg).eval()
+    last = model.estimator.head.decoder.net[-1]
+    torch.nn.init.zeros_(last.weight)
+    torch.nn.init.zeros_(last.bias)
+    batch = make_batch(cfg, batch=2)
+    init = torch.tensor([[5.0, -3.0, 0.2], [-10.0, 7.0, -0.4]])
+    with torch.no_grad():
+        phi_bev, _ = model.bev(batch)
+        phi_map, _ = model.map_encoder(batch["map"])
+        out = model.estimator(phi_bev, phi_map, init_pose=init)
+        prior = model.estimator(phi_bev, phi_map)
+    for pose in out["pose_tile"]:
+        torch.testing.assert_close(pose, init, atol=1e-4, rtol=0)
+    torch.testing.assert_close(prior["pose_tile"][-1], torch.zeros(2, 3), atol=1e-4, rtol=0)
+
+
+def test_coarse_to_fine_finds_the_pose_before_the_iterations():
+    """Oracle BEV = the map warped by the true pose: the coarse stage alone is within 1.5 m and 1.5°."""
+    cfg = load_config("holo_synth_oracle.yaml", **{"model.coarse.enabled": True})
+    model = build_model(cfg).eval()
+    assert model.coarse is not None
+    batch = make_batch(cfg, batch=2, exact_warp=True)
+    with torch.no_grad():
+        out = model(batch)
+    err = (out["coarse_pose_tile"][:, :2] - batch["pose_gt_tile"][:, :2]).norm(dim=-1)
+    yaw = (out["coarse_pose_tile"][:, 2] - batch["pose_gt_tile"][:, 2]).abs()
+    assert (err < 1.5).all() and (yaw < math.radians(1.5)).all(), (err, yaw)
+    assert len(out["pose_tile"]) == int(cfg.model.estimator.iterations)

@@ -171,6 +171,11 @@ def test_builds_from_the_config_and_follows_the_output_contract():
     assert out["score"].shape == out["confidence"].shape == (2,)
     h = relative_pose_to_homography(SE2(out["pose_tile"][0].double()), bev, map_grid).float()
     torch.testing.assert_close(out["homography"][0], h)
+    # ``search`` (HOLO's coarse stage) is the same search on given probabilities.
+    pose, score, margin = model.search(batch["bev_target"], batch["map"])
+    torch.testing.assert_close(pose, out["pose_tile"][0])
+    torch.testing.assert_close(score, out["score"])
+    torch.testing.assert_close(margin, out["score_margin"])
     total, _ = build_loss(cfg)(out, batch)  # the evaluation's loss runs on it
     assert torch.isfinite(total)
 
@@ -221,7 +226,16 @@ def test_evaluate_without_a_checkpoint(synth_root, tmp_path):
     from holo_testing import CONFIGS
 
     out = tmp_path / "eval.json"
-    args = ["eval", str(CONFIGS / "template_oracle.yaml"), "--split", "all", "--limit", "3", "--json", str(out)]
+    args = [
+        "eval",
+        str(CONFIGS / "template_oracle.yaml"),
+        "--split",
+        "all",
+        "--limit",
+        "3",
+        "--json",
+        str(out),
+    ]
     assert main([*args, f"data.dataroot={synth_root}", "data.on_error=skip", "train.batch_size=3"]) == 0
     rep = json.loads(out.read_text())
     assert rep["n"] >= 1 and rep["checkpoint"] is None and len(rep["samples"]["position_m"]) == rep["n"]

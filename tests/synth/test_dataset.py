@@ -330,7 +330,7 @@ def test_sdmap_drift_correction_aligns_the_sdmap_with_the_world(clear_dataset, d
     from holo.data.nuscenes import NuScenesAdapter
     from holo.geometry import GridSpec
 
-    root, src, _ = clear_dataset
+    root, _, _ = clear_dataset
     adapter = NuScenesAdapter(root, "v1.0-holo", sdmap_drift=drift)
     frame = adapter.frames("all")[0]
     maps = MapProvider(adapter, root / "holo" / f"cache-{drift}")

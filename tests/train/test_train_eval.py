@@ -224,3 +224,21 @@ def test_eval_robustness_settings(trained, tmp_path, capsys):
     assert main(["eval", str(cfg_path), "--checkpoint", ckpt, "--bev-mpp", "1.0"]) == 1
     assert "train a model for this grid" in capsys.readouterr().err
     assert main(["eval", str(cfg_path), "--checkpoint", ckpt, "model.estimator.iterations=2"]) == 1
+
+
+def test_eval_from_the_checkpoint_alone_with_overrides_and_coarse_stage(trained, tmp_path, capsys):
+    """A user holding only a checkpoint evaluates it on a dataroot given on the command line, with the
+    same numbers as with its YAML; the coarse stage is an evaluation-time switch."""
+    cfg_path, run = trained
+    ckpt = str(run / "checkpoints" / "last.ckpt")
+    root = OmegaConf.load(cfg_path).data.dataroot
+    a, b, c = tmp_path / "a.json", tmp_path / "b.json", tmp_path / "c.json"
+    assert main(["eval", str(cfg_path), "--checkpoint", ckpt, "--json", str(a)]) == 0
+    assert main(["eval", "--checkpoint", ckpt, f"data.dataroot={root}", "--json", str(b)]) == 0
+    assert json.loads(a.read_text())["per_iteration"] == json.loads(b.read_text())["per_iteration"]
+    assert main(["eval", "--checkpoint", ckpt, "model.coarse.enabled=true", "--json", str(c)]) == 0
+    assert json.loads(c.read_text())["n"] == json.loads(a.read_text())["n"]
+    capsys.readouterr()
+    assert main(["eval", "--checkpoint", ckpt, "data.dataroot=/nonexistent"]) == 1
+    assert "/nonexistent" in capsys.readouterr().err
+    assert main(["eval"]) == 1

@@ -1,11 +1,11 @@
-"""``holo train CONFIG [key=value ...]``, ``holo eval CONFIG --checkpoint CKPT`` and ``holo report``."""
+"""``holo train CONFIG [key=value ...]``, ``holo eval [CONFIG] [--checkpoint CKPT]`` and ``holo report``."""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
 
-from holo.config import load_config
+from holo.config import apply_overrides, load_config
 
 
 def _train(args: argparse.Namespace) -> int:
@@ -19,18 +19,30 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _eval(args: argparse.Namespace) -> int:
-    from holo.train.evaluate import evaluate, report_text, write_json
+    from holo.errors import InputError
+    from holo.train.evaluate import checkpoint_config, evaluate, report_text, write_json
 
     overrides = list(args.overrides)
+    config = args.config
+    if config is not None and "=" in config and not Path(config).is_file():
+        overrides.insert(0, config)  # `holo eval --checkpoint CKPT key=value`: no CONFIG given
+        config = None
     if args.noise_m is not None:
         overrides.append(f"data.noise_m={args.noise_m}")
     if args.bev_mpp is not None:
         overrides.append(f"grid.bev.mpp={args.bev_mpp}")
-    cfg = load_config(args.config, overrides)
+    if config is None:
+        if args.checkpoint is None:
+            raise InputError("holo eval needs a CONFIG, a --checkpoint, or both")
+        cfg = apply_overrides(checkpoint_config(args.checkpoint), overrides)
+        name = Path(args.checkpoint).stem
+    else:
+        cfg = load_config(config, overrides)
+        name = Path(config).stem
     report = evaluate(
         cfg, args.checkpoint, split=args.split, num_workers=args.workers, device=args.device, limit=args.limit
     )
-    print(report_text(report, name=Path(args.config).stem))
+    print(report_text(report, name=name))
     if args.json:
         write_json(report, args.json)
         print(f"json: {args.json}")
@@ -62,8 +74,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_train)
 
     e = sub.add_parser("eval", help="evaluate a checkpoint with the paper's tables")
-    e.add_argument("config")
-    e.add_argument("--checkpoint", required=True)
+    e.add_argument(
+        "config", nargs="?", help="config YAML (default: the config stored in --checkpoint, with overrides)"
+    )
+    e.add_argument("--checkpoint", help="trained weights (not needed for model.name=template)")
     e.add_argument("--split", default="val")
     e.add_argument("--json", help="write the numbers to this JSON file")
     e.add_argument("--noise-m", type=float, help="prior translation noise (robustness table: 40)")

@@ -14,7 +14,7 @@ from torch import nn
 
 from holo.geometry import GridSpec, apply_homography
 from holo.models.correlation import SiameseEncoder, correlation_pyramid, lookup
-from holo.models.homography_head import HomographyHead, PoseState, float32_region, prior_state
+from holo.models.homography_head import HomographyHead, PoseState, float32_region, pose_state, prior_state
 from holo.models.pose_head import PoseHead
 
 #: Correlation features are computed at 1/4 of the BEV and map grids (paper, Sec. 3.4).
@@ -80,9 +80,16 @@ class CorrelationEstimator(nn.Module):
         uv = uv * (self.map_feat.width / self.map_grid.width)
         return uv.view(h.shape[0], self.bev_feat.height, self.bev_feat.width, 2)
 
-    def forward(self, phi_bev: torch.Tensor, phi_map: torch.Tensor) -> dict[str, list[torch.Tensor]]:
+    def forward(
+        self, phi_bev: torch.Tensor, phi_map: torch.Tensor, init_pose: torch.Tensor | None = None
+    ) -> dict[str, list[torch.Tensor]]:
+        """Per-iteration estimates from the prior, or from ``init_pose`` [B, 3] (tile frame: a coarse
+        stage's estimate). The offset channel is measured from the starting estimate either way."""
         f_bev, f_map = self.encoder(phi_bev), self.encoder(phi_map)
-        state = prior_state(self.bev, self.map_grid, phi_bev.shape[0], phi_bev.device)
+        if init_pose is None:
+            state = prior_state(self.bev, self.map_grid, phi_bev.shape[0], phi_bev.device)
+        else:
+            state = pose_state(init_pose, self.bev, self.map_grid)
         states = []
         with float32_region(phi_bev):
             pyramid = correlation_pyramid(f_bev, f_map, self.levels)

@@ -1,6 +1,8 @@
 """Assembly of HOLO and its variants from a config: ``build_model(cfg)``.
 
-``model.name`` picks the fusion (``holo``: correlation + lookup iterations; ``holo_ca``: attention),
+``model.name`` picks the fusion (``holo``: correlation + lookup iterations; ``holo_ca``: attention;
+``template``: the non-learned exhaustive matcher), ``model.coarse.enabled`` adds the exhaustive search
+as a coarse stage in front of HOLO's iterations (coarse-to-fine, holo's own),
 ``model.estimator.head`` the decoder (``homography`` or ``pose``), ``model.bev_input`` the BEV source
 (``camera`` or ``oracle``). See docs/model.md for every key.
 """
@@ -10,7 +12,7 @@ from __future__ import annotations
 from typing import Any
 
 import torch
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 from torch import nn
 
 from holo.config import grids
@@ -34,10 +36,12 @@ class HOLO(nn.Module):
         map_encoder: MapEncoder,
         estimator: nn.Module,
         grids: tuple[GridSpec, GridSpec],
+        coarse: nn.Module | None = None,
     ):
         super().__init__()
         self.bev, self.map_encoder, self.estimator = bev, map_encoder, estimator
         self.bev_grid, self.map_grid = grids
+        self.coarse = coarse
 
     def check_batch(self, batch: dict[str, torch.Tensor]) -> None:
         m = batch.get("map")
@@ -65,8 +69,17 @@ class HOLO(nn.Module):
         self.check_batch(batch)
         phi_bev, bev_logits = self.bev(batch)
         phi_map, map_logits = self.map_encoder(batch["map"])
-        out: dict[str, Any] = self.estimator(phi_bev, phi_map)
+        init = None
+        if self.coarse is not None:
+            # Coarse-to-fine: an exhaustive search of this model's BEV probabilities (the true masks for
+            # the oracle) over the tile gives the estimate the iterations start from.
+            prob = batch["bev_target"] if self.bev.mode == "oracle" else torch.sigmoid(bev_logits.detach())
+            init, score, margin = self.coarse.search(prob.float(), batch["map"])
+        kw = {} if init is None else {"init_pose": init}
+        out: dict[str, Any] = self.estimator(phi_bev, phi_map, **kw)
         out["bev_logits"], out["map_logits"] = bev_logits, map_logits
+        if init is not None:
+            out["coarse_pose_tile"], out["coarse_score"], out["coarse_margin"] = init, score, margin
         return out
 
 
@@ -144,4 +157,9 @@ def build_model(cfg: DictConfig) -> nn.Module:
         if isinstance(exc, InputError):
             raise
         raise InputError(f"config: {exc}") from exc
-    return HOLO(bev, map_encoder, estimator, (bev_grid, map_grid))
+    coarse = None
+    if name == "holo" and OmegaConf.select(cfg, "model.coarse.enabled", default=False):
+        from holo.models.template import build_template
+
+        coarse = build_template(cfg, bev_grid, map_grid, section="model.coarse", oracle=True)
+    return HOLO(bev, map_encoder, estimator, (bev_grid, map_grid), coarse)

@@ -46,6 +46,15 @@ def prior_state(bev: GridSpec, map_grid: GridSpec, batch: int, device: torch.dev
     return PoseState(h, corners, rel.data, torch.ones(batch, dtype=torch.bool, device=device))
 
 
+def pose_state(pose: torch.Tensor, bev: GridSpec, map_grid: GridSpec) -> PoseState:
+    """The estimate of a given relative pose [B, 3] (tile frame), e.g. a coarse stage's."""
+    with float32_region(pose):
+        rel = SE2(pose.float())
+        h = relative_pose_to_homography(rel, bev, map_grid)
+        corners = homography_to_corners(h, bev.corners_px(device=pose.device))
+    return PoseState(h, corners, rel.data, torch.ones(pose.shape[0], dtype=torch.bool, device=pose.device))
+
+
 class CorrelationDecoder(nn.Module):
     """Conv trunk that halves a [B, C, h, w] feature map until its short side is <= 2, then pools.
 

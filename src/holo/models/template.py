@@ -20,8 +20,10 @@ parabolas through its neighbours. Outputs follow docs/model.md (one iteration); 
 from __future__ import annotations
 
 import math
+import pickle
 from collections.abc import Iterable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import torch
@@ -59,10 +61,15 @@ class ClassModel:
             raise InputError("template class model: probs and marginal must lie in (0, 1)")
 
 
-#: Defaults estimated on the training split of the synthetic Helsinki benchmark (docs/model.md):
-#: drivable area vs distance to the OSM centre line, true buildings vs the SD map's buildings.
-DEFAULT_ROAD = ClassModel(bands_m=(2.0, 4.0, 6.0, 9.0), probs=(0.9, 0.75, 0.4, 0.15, 0.03), marginal=0.2)
-DEFAULT_BUILDING = ClassModel(bands_m=(0.0, 2.0), probs=(0.85, 0.3, 0.04), marginal=0.25)
+#: Defaults fitted (``TemplateMatcher.fit_class_models``) at the true poses of every 7th training sample
+#: of the synthetic Helsinki benchmark: HD drivable area vs distance to the SD map's road centre lines,
+#: true buildings vs the SD map's buildings (which miss 10 % and carry drift and jitter).
+DEFAULT_ROAD = ClassModel(
+    bands_m=(1.0, 2.0, 3.0, 4.0, 5.0, 6.0),
+    probs=(0.99, 0.917, 0.682, 0.267, 0.079, 0.02, 0.01),
+    marginal=0.18,
+)
+DEFAULT_BUILDING = ClassModel(bands_m=(0.0, 1.0, 3.0), probs=(0.974, 0.254, 0.032, 0.069), marginal=0.358)
 
 
 def _good_fft_size(n: int) -> int:
@@ -334,13 +341,20 @@ class TemplateMatcher(nn.Module):
         margin = torch.where(torch.isfinite(second), best - second, torch.full_like(best, float("inf")))
         return pose, best, margin
 
+    @torch.no_grad()
+    def search(
+        self, bev_prob: torch.Tensor, map_input: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """BEV probabilities [B, 2, Hb, Wb] and map input [B, 2, Hm, Wm] -> (relative pose [B, 3], LLR [B],
+        margin [B]); see ``refine``. Non-differentiable; also the coarse stage of HOLO (``model.coarse``)."""
+        with torch.autocast(device_type=map_input.device.type, enabled=False):
+            return self.refine(self.scores(bev_prob.float(), self.map_probabilities(map_input[:, :2])))
+
     def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, Any]:
         self.check_batch(batch)
         bev_prob, bev_logits = self.bev_probabilities(batch)
+        pose, best, margin = self.search(bev_prob, batch["map"])
         q = self.map_probabilities(batch["map"][:, :2])
-        with torch.autocast(device_type=q.device.type, enabled=False):
-            score = self.scores(bev_prob.float(), q)
-            pose, best, margin = self.refine(score)
         rel = SE2(pose.double())
         h = relative_pose_to_homography(rel, self.bev_grid, self.map_grid).float()
         corners = homography_to_corners(h, self.bev_grid.corners_px(device=h.device))
@@ -356,7 +370,9 @@ class TemplateMatcher(nn.Module):
             "score": best,
             "score_margin": margin,
             # Monotone in the margin, in [0, 1]; rank correlations are what the evaluation reads.
-            "confidence": torch.where(torch.isinf(margin), torch.ones_like(margin), margin / (margin + 100.0)),
+            "confidence": torch.where(
+                torch.isinf(margin), torch.ones_like(margin), margin / (margin + 100.0)
+            ),
         }
 
 
@@ -371,45 +387,77 @@ def _class_model(section: DictConfig | None, default: ClassModel) -> ClassModel:
 
 
 def _load_bev(path: str, bev_grid: GridSpec, image_size: tuple[int, ...]) -> nn.Module:
-    """The BEV perception part of a trained camera checkpoint, checked against this config's grid."""
-    from holo.config import grids
-    from holo.train.evaluate import load_checkpoint  # deferred: holo.train imports holo.models
+    """The BEV perception part of a trained camera checkpoint, checked against this config's grid.
 
-    module, saved = load_checkpoint(path)
-    bev = getattr(module.model, "bev", None)
-    if bev is None or getattr(bev, "mode", None) != "camera":
+    Only the ``model.bev.*`` weights are loaded (into the BEV module built from the checkpoint's own
+    config), so checkpoints whose pose estimator differs from today's code still serve.
+    """
+    from holo.config import grids
+    from holo.models.holo import build_model  # deferred: holo.models.holo builds this module
+
+    if not Path(path).is_file():
+        raise InputError(f"model.template.bev_checkpoint {path} does not exist")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=False)
+        saved, state = OmegaConf.create(ckpt["hyper_parameters"]["cfg"]), ckpt["state_dict"]
+    except (KeyError, TypeError, RuntimeError, EOFError, OSError, pickle.UnpicklingError) as exc:
+        raise InputError(f"model.template.bev_checkpoint {path} is not a holo checkpoint: {exc}") from exc
+    if saved.model.get("name", "holo") == "template" or saved.model.get("bev_input", "camera") != "camera":
         raise InputError(f"model.template.bev_checkpoint {path}: not a camera-BEV holo checkpoint")
     if grids(saved)[0] != bev_grid:
         raise InputError(
             f"model.template.bev_checkpoint {path}: BEV grid {grids(saved)[0]} differs from {bev_grid}"
         )
+    bev = build_model(saved).bev
     if tuple(bev.image_size) != tuple(image_size):
         raise InputError(
             f"model.template.bev_checkpoint {path}: image size {bev.image_size} differs from data.image_size {image_size}"
         )
+    prefix = "model.bev."
+    weights = {
+        k[len(prefix) :]: v.float() if v.dtype == torch.float16 else v
+        for k, v in state.items()
+        if k.startswith(prefix)
+    }
+    try:
+        bev.load_state_dict(weights)
+    except RuntimeError as exc:
+        raise InputError(f"model.template.bev_checkpoint {path}: BEV weights do not fit: {exc}") from exc
     for p in bev.parameters():
         p.requires_grad_(False)
     return bev.eval()
 
 
-def build_template(cfg: DictConfig, bev_grid: GridSpec, map_grid: GridSpec) -> TemplateMatcher:
-    """The template matcher of ``cfg`` (``model.template``, ``model.bev_input``, ``data.noise_*``)."""
-    t = OmegaConf.select(cfg, "model.template", default=None) or OmegaConf.create({})
-    mode = OmegaConf.select(cfg, "model.bev_input", default="oracle")
-    ckpt = t.get("bev_checkpoint")
-    if mode not in ("camera", "oracle"):
-        raise InputError(f"config field 'model.bev_input' is {mode!r}, expected 'camera' or 'oracle'")
-    if (mode == "camera") != bool(ckpt):
-        raise InputError(
-            "model.name=template: model.bev_input=camera needs model.template.bev_checkpoint, oracle takes none"
-        )
+def build_template(
+    cfg: DictConfig,
+    bev_grid: GridSpec,
+    map_grid: GridSpec,
+    section: str = "model.template",
+    oracle: bool = False,
+) -> TemplateMatcher:
+    """The template matcher of ``cfg`` (keys under ``section``, ``model.bev_input``, ``data.noise_*``).
+
+    ``oracle=True`` builds the search alone, for a caller that supplies the BEV probabilities to
+    ``search`` (HOLO's coarse stage): no BEV source is read or loaded.
+    """
+    t = OmegaConf.select(cfg, section, default=None) or OmegaConf.create({})
     bev = None
-    if ckpt:
-        bev = _load_bev(str(ckpt), bev_grid, tuple(int(v) for v in OmegaConf.select(cfg, "data.image_size")))
+    if not oracle:
+        mode = OmegaConf.select(cfg, "model.bev_input", default="oracle")
+        ckpt = t.get("bev_checkpoint")
+        if mode not in ("camera", "oracle"):
+            raise InputError(f"config field 'model.bev_input' is {mode!r}, expected 'camera' or 'oracle'")
+        if (mode == "camera") != bool(ckpt):
+            raise InputError(
+                f"model.name=template: model.bev_input=camera needs {section}.bev_checkpoint, oracle takes none"
+            )
+        if ckpt:
+            image_size = tuple(int(v) for v in OmegaConf.select(cfg, "data.image_size"))
+            bev = _load_bev(str(ckpt), bev_grid, image_size)
     noise_m = OmegaConf.select(cfg, "data.noise_m", default=None)
     noise_deg = OmegaConf.select(cfg, "data.noise_deg", default=None)
     if noise_m is None or noise_deg is None:
-        raise InputError("model.name=template needs data.noise_m and data.noise_deg (the search range)")
+        raise InputError("the template matcher needs data.noise_m and data.noise_deg (the search range)")
     return TemplateMatcher(
         bev_grid,
         map_grid,

@@ -36,12 +36,13 @@ def _flatten(d: dict, prefix: str = "") -> dict:
     return out
 
 
-def load_checkpoint(
-    path: str | Path, cfg: DictConfig | None = None, map_location: str = "cpu"
-) -> tuple[HoloModule, DictConfig]:
-    """Load a checkpoint. With ``cfg``: refuse one whose ``model`` section differs (naming the keys) and
-    build it for ``cfg``'s grids and data settings."""
-    path = Path(path)
+#: Model keys that change inference but not the weights: they may differ between checkpoint and config.
+RUNTIME_MODEL_KEYS = ("model.coarse.",)
+#: What a checkpoint trained before a key existed gets for it (so it can be overridden on the command line).
+MODEL_DEFAULTS = {"model": {"coarse": {"enabled": False, "yaw_step_deg": 1.0}}}
+
+
+def _read(path: Path, map_location: str = "cpu") -> tuple[dict, DictConfig]:
     if not path.is_file():
         raise InputError(f"checkpoint {path} does not exist")
     try:
@@ -49,14 +50,43 @@ def load_checkpoint(
         saved = OmegaConf.create(ckpt["hyper_parameters"]["cfg"])
     except (KeyError, TypeError, RuntimeError, EOFError, OSError, pickle.UnpicklingError) as exc:
         raise InputError(f"{path} is not a holo checkpoint: {exc}") from exc
+    return ckpt, saved
+
+
+def checkpoint_config(path: str | Path) -> DictConfig:
+    """The full config a checkpoint was trained with (struct mode, so overrides are checked), for
+    evaluating it on another dataroot without its YAML: ``holo eval --checkpoint CKPT data.dataroot=DIR``."""
+    _, saved = _read(Path(path))
+    if OmegaConf.select(saved, "model.name", default="holo") == "holo":
+        saved = OmegaConf.merge(MODEL_DEFAULTS, saved)
+    OmegaConf.set_struct(saved, True)
+    return saved
+
+
+def load_checkpoint(
+    path: str | Path, cfg: DictConfig | None = None, map_location: str = "cpu"
+) -> tuple[HoloModule, DictConfig]:
+    """Load a checkpoint. With ``cfg``: refuse one whose ``model`` section differs (naming the keys) and
+    build it for ``cfg``'s grids and data settings."""
+    path = Path(path)
+    ckpt, saved = _read(path, map_location)
     if cfg is not None:
         a = _flatten({s: OmegaConf.to_container(saved[s]) for s in ARCH_SECTIONS if s in saved})
         b = _flatten({s: OmegaConf.to_container(cfg[s]) for s in ARCH_SECTIONS if s in cfg})
-        diff = sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k) and not k.endswith(".weights"))
+        diff = sorted(
+            k
+            for k in a.keys() | b.keys()
+            if a.get(k) != b.get(k)
+            and not k.endswith(".weights")
+            and not any(k.startswith(p) for p in RUNTIME_MODEL_KEYS)
+        )
         if diff:
             shown = ", ".join(f"{k} (checkpoint {a.get(k)!r}, config {b.get(k)!r})" for k in diff[:6])
             raise InputError(f"checkpoint {path} was trained with another config: {shown}")
         saved = OmegaConf.merge(saved, {"grid": cfg.grid, "data": cfg.data})
+        coarse = OmegaConf.select(cfg, "model.coarse", default=None)
+        if coarse is not None:
+            saved = OmegaConf.merge(saved, {"model": {"coarse": coarse}})
     module = HoloModule(saved)
     try:
         module.load_state_dict(
@@ -93,17 +123,32 @@ def slim_checkpoint(src: str | Path, dst: str | Path, half: bool = True) -> Path
     return dst
 
 
+#: Models without learned weights: ``evaluate`` builds them from the config when no checkpoint is given.
+WEIGHTLESS_MODELS = ("template",)
+
+
+def build_module(cfg: DictConfig, checkpoint: str | Path | None) -> HoloModule:
+    """The module to evaluate: a checkpoint's, or for a weightless model (no checkpoint) the config's."""
+    if checkpoint is not None:
+        return load_checkpoint(checkpoint, cfg)[0]
+    name = OmegaConf.select(cfg, "model.name", default="holo")
+    if name not in WEIGHTLESS_MODELS:
+        raise InputError(f"model.name={name!r} has learned weights: evaluating it needs --checkpoint")
+    return HoloModule(cfg).eval()
+
+
 def evaluate(
     cfg: DictConfig,
-    checkpoint: str | Path,
+    checkpoint: str | Path | None,
     split: str = "val",
     batch_size: int | None = None,
     num_workers: int = 0,
     device: str = "cpu",
     limit: int | None = None,
 ) -> dict:
-    """Run a checkpoint over a split with fixed priors; returns the report (see ``EvalAccumulator.report``)."""
-    module, _ = load_checkpoint(checkpoint, cfg)
+    """Run a checkpoint (or a weightless model, ``checkpoint=None``) over a split with fixed priors; returns
+    the report (see ``EvalAccumulator.report``)."""
+    module = build_module(cfg, checkpoint)
     module.to(device)
     ds = build_dataset(cfg, split, train=False)
     if limit:
@@ -122,7 +167,10 @@ def evaluate(
             if "pose_gt" not in batch:
                 continue
             batch = {k: v.to(device) if isinstance(v, torch.Tensor) else v for k, v in batch.items()}
-            acc.update(module(batch), batch)
+            out = module(batch)
+            acc.update(out, batch)
+            if "confidence" in out:  # a model's own confidence replaces the one read off its iterates
+                acc.confidence[-1] = out["confidence"].detach().double().cpu().numpy()
             tokens += list(batch["token"])
     report = acc.report()
     if acc.per_iteration:
@@ -135,7 +183,7 @@ def evaluate(
             "position_m": final._cat("position_m").tolist(),
             "orientation_deg": final._cat("orientation_deg").tolist(),
         }
-    report["split"], report["checkpoint"] = split, str(checkpoint)
+    report["split"], report["checkpoint"] = split, None if checkpoint is None else str(checkpoint)
     report["skipped"] = len(ds.skipped)
     return report
 

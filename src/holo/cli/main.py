@@ -21,6 +21,7 @@ COMMAND_MODULES: list[str] = [
     "holo.cli.synth",
     "holo.cli.data",
     "holo.cli.train",
+    "holo.cli.coarse",
     "holo.cli.localize",
     "holo.cli.export",
     "holo.cli.bench",

@@ -39,7 +39,20 @@ def _flatten(d: dict, prefix: str = "") -> dict:
 #: Model keys that change inference but not the weights: they may differ between checkpoint and config.
 RUNTIME_MODEL_KEYS = ("model.coarse.",)
 #: What a checkpoint trained before a key existed gets for it (so it can be overridden on the command line).
-MODEL_DEFAULTS = {"model": {"coarse": {"enabled": False, "yaw_step_deg": 1.0}}}
+MODEL_DEFAULTS = {
+    "model": {
+        "coarse": {
+            "enabled": False,
+            "yaw_step_deg": 1.0,
+            "road": {
+                "bands_m": [1.0, 2.0, 3.0, 4.0, 5.0, 6.0],
+                "probs": [0.99, 0.917, 0.682, 0.267, 0.079, 0.02, 0.01],
+                "marginal": 0.18,
+            },
+            "building": {"bands_m": [0.0, 1.0, 3.0], "probs": [0.974, 0.254, 0.032, 0.069], "marginal": 0.358},
+        }
+    }
+}
 
 
 def _read(path: Path, map_location: str = "cpu") -> tuple[dict, DictConfig]:
@@ -190,7 +203,11 @@ def evaluate(
 
 def report_text(report: dict, name: str = "HOLO") -> str:
     """The paper's tables as text: final iteration, per iteration, lateral/longitudinal, IoU."""
-    rows = {name: report} | ({"prior (no localization)": report["prior"]} if "prior" in report else {})
+    rows = {name: report}
+    if "coarse" in report:
+        rows["coarse stage alone"] = report["coarse"]
+    if "prior" in report:
+        rows["prior (no localization)"] = report["prior"]
     lines = [format_table(rows, title=f"Localization ({report.get('split', '')}, final iteration)")]
     per = {f"iteration {i + 1}": r for i, r in enumerate(report["per_iteration"])}
     lines += ["", format_table(per, title="Per iteration")]

@@ -34,11 +34,16 @@ class EvalAccumulator:
         self.map_iou = IoUAccumulator(("road", "building"))
         self.confidence: list[np.ndarray] = []
         self.prior = LocalizationMetrics()  # the priors themselves: what localization has to beat
+        self.coarse = LocalizationMetrics()  # coarse-to-fine: the exhaustive stage alone
 
     def update(self, out: dict, batch: dict) -> None:
         if not self.per_iteration:
             self.per_iteration = [LocalizationMetrics() for _ in out["pose_tile"]]
         self.prior.update(batch["pose_prior"], batch["pose_gt"])
+        if "coarse_pose_tile" in out:
+            self.coarse.update(
+                world_poses(batch["pose_prior"], out["coarse_pose_tile"].detach()), batch["pose_gt"]
+            )
         world = [world_poses(batch["pose_prior"], pose.detach()) for pose in out["pose_tile"]]
         for acc, pose in zip(self.per_iteration, world, strict=True):
             acc.update(pose, batch["pose_gt"])
@@ -63,6 +68,7 @@ class EvalAccumulator:
         m = EvalAccumulator()
         m.per_iteration = [acc.sync() for acc in self.per_iteration]
         m.prior = self.prior.sync()
+        m.coarse = self.coarse.sync()
         gathered: list = [None] * torch.distributed.get_world_size()
         torch.distributed.all_gather_object(gathered, self.confidence)
         m.confidence = [c for part in gathered for c in part]
@@ -79,6 +85,8 @@ class EvalAccumulator:
         bev, mp = self.bev_iou.compute(), self.map_iou.compute()
         final["per_iteration"] = per_it
         final["prior"] = self.prior.compute()
+        if self.coarse.compute().get("n"):
+            final["coarse"] = self.coarse.compute()
         final["confidence_vs_error"] = self._confidence_correlation()
         final["iou"] = {
             "bev_road": bev["road"],

@@ -1,0 +1,85 @@
+"""``holo fit-coarse --checkpoint CKPT``: fit the coarse stage's class models to a model's own BEV.
+
+The exhaustive coarse stage (``model.coarse``) scores poses with P(BEV class | distance to the map's
+pixels of that class). Its defaults describe true BEV masks; a camera model's predicted BEV is softer
+and differently biased, so the probabilities are refitted, at the true poses of training samples, to
+the BEV that the model itself predicts. ``--out`` writes a copy of the checkpoint whose stored config
+carries the fitted section with the coarse stage enabled.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+from holo.config import apply_overrides
+
+
+def _fit(args: argparse.Namespace) -> int:
+    import torch
+    from omegaconf import OmegaConf
+    from torch.utils.data import DataLoader
+    from tqdm import tqdm
+
+    from holo.config import grids
+    from holo.data.datamodule import build_dataset
+    from holo.data.dataset import collate
+    from holo.errors import InputError
+    from holo.models.template import build_template
+    from holo.train.evaluate import checkpoint_config, load_checkpoint
+
+    if args.samples < 1:
+        raise InputError(f"--samples must be >= 1, got {args.samples}")
+    cfg = apply_overrides(checkpoint_config(args.checkpoint), args.overrides)
+    module, _ = load_checkpoint(args.checkpoint, cfg)
+    model = module.model
+    if not hasattr(model, "bev"):
+        raise InputError(f"{args.checkpoint}: fit-coarse needs a HOLO checkpoint (model.name=holo)")
+    bev_grid, map_grid = grids(cfg)
+    matcher = build_template(cfg, bev_grid, map_grid, section="model.coarse", oracle=True)
+    if model.bev.mode == "camera":
+        matcher.bev = model.bev
+    ds = build_dataset(cfg, args.split, train=False)
+    step = max(1, len(ds.frames) // args.samples)
+    ds.frames = ds.frames[::step][: args.samples]
+    loader = DataLoader(ds, batch_size=4, shuffle=False, collate_fn=collate, num_workers=args.workers)
+    with torch.inference_mode():
+        batches = (b for b in tqdm(loader, desc="fit coarse stage", unit="batch") if "pose_gt" in b)
+        road, building = matcher.fit_class_models(batches)
+    section = {
+        "enabled": True,
+        "yaw_step_deg": float(OmegaConf.select(cfg, "model.coarse.yaw_step_deg", default=1.0)),
+        "road": {"bands_m": list(road.bands_m), "probs": list(road.probs), "marginal": road.marginal},
+        "building": {
+            "bands_m": list(building.bands_m),
+            "probs": list(building.probs),
+            "marginal": building.marginal,
+        },
+    }
+    print(OmegaConf.to_yaml({"model": {"coarse": section}}), end="")
+    print(f"fitted on {len(ds.frames)} samples of split '{args.split}'")
+    if args.out:
+        ckpt = torch.load(args.checkpoint, map_location="cpu", weights_only=False)
+        saved = OmegaConf.merge(
+            OmegaConf.create(ckpt["hyper_parameters"]["cfg"]), {"model": {"coarse": section}}
+        )
+        ckpt["hyper_parameters"]["cfg"] = OmegaConf.to_container(saved, resolve=True)
+        out = Path(args.out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = out.with_name(f".{out.name}.tmp")
+        torch.save(ckpt, tmp)
+        os.replace(tmp, out)
+        print(f"wrote {out} (coarse stage enabled)")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("fit-coarse", help="fit the coarse stage's class models to a checkpoint's own BEV")
+    p.add_argument("--checkpoint", required=True)
+    p.add_argument("--split", default="train", help="split the samples come from (default train)")
+    p.add_argument("--samples", type=int, default=256, help="samples, evenly spread over the split")
+    p.add_argument("--out", help="write a copy of the checkpoint with the fitted coarse stage enabled")
+    p.add_argument("--workers", type=int, default=0)
+    p.add_argument("overrides", nargs="*", help="config overrides key=value")
+    p.set_defaults(func=_fit)

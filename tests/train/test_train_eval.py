@@ -8,6 +8,7 @@ import torch
 from omegaconf import OmegaConf
 
 from holo.cli.main import main
+from holo.errors import InputError
 from holo.train.evaluate import evaluate
 from holo_testing import synth_config
 
@@ -242,3 +243,30 @@ def test_eval_from_the_checkpoint_alone_with_overrides_and_coarse_stage(trained,
     assert main(["eval", "--checkpoint", ckpt, "data.dataroot=/nonexistent"]) == 1
     assert "/nonexistent" in capsys.readouterr().err
     assert main(["eval"]) == 1
+
+
+class _Exploit:
+    """Unpickling this would create a file: what a malicious checkpoint could do."""
+
+    def __init__(self, target: str) -> None:
+        self.target = target
+
+    def __reduce__(self):
+        return (open, (self.target, "w"))
+
+
+def test_a_checkpoint_that_would_run_code_is_refused(tmp_path, capsys):
+    from holo.train.evaluate import load_checkpoint
+
+    marker = tmp_path / "pwned"
+    bad = tmp_path / "bad.ckpt"
+    torch.save({"state_dict": {}, "hyper_parameters": {"cfg": {}}, "x": _Exploit(str(marker))}, bad)
+    with pytest.raises(InputError, match="refused"):
+        load_checkpoint(bad)
+    assert main(["eval", "--checkpoint", str(bad)]) == 1
+    assert "refused" in capsys.readouterr().err
+    assert not marker.exists()
+    tensor = tmp_path / "tensor.ckpt"
+    torch.save(torch.zeros(3), tensor)
+    with pytest.raises(InputError, match="not a holo checkpoint"):
+        load_checkpoint(tensor)

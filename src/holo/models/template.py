@@ -20,7 +20,6 @@ parabolas through its neighbours. Outputs follow docs/model.md (one iteration); 
 from __future__ import annotations
 
 import math
-import pickle
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -397,11 +396,13 @@ def _load_bev(path: str, bev_grid: GridSpec, image_size: tuple[int, ...]) -> nn.
 
     if not Path(path).is_file():
         raise InputError(f"model.template.bev_checkpoint {path} does not exist")
+    from holo.train.evaluate import read_checkpoint  # deferred: holo.train imports holo.models
+
     try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=False)
-        saved, state = OmegaConf.create(ckpt["hyper_parameters"]["cfg"]), ckpt["state_dict"]
-    except (KeyError, TypeError, RuntimeError, EOFError, OSError, pickle.UnpicklingError) as exc:
-        raise InputError(f"model.template.bev_checkpoint {path} is not a holo checkpoint: {exc}") from exc
+        ckpt, saved = read_checkpoint(path)
+    except InputError as exc:
+        raise InputError(f"model.template.bev_checkpoint: {exc}") from exc
+    state = ckpt["state_dict"]
     if saved.model.get("name", "holo") == "template" or saved.model.get("bev_input", "camera") != "camera":
         raise InputError(f"model.template.bev_checkpoint {path}: not a camera-BEV holo checkpoint")
     if grids(saved)[0] != bev_grid:

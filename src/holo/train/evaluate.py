@@ -55,21 +55,34 @@ MODEL_DEFAULTS = {
 }
 
 
-def _read(path: Path, map_location: str = "cpu") -> tuple[dict, DictConfig]:
+def read_checkpoint(path: str | Path, map_location: str = "cpu") -> tuple[dict, DictConfig]:
+    """(the checkpoint dict, its stored config). Loaded with ``weights_only=True``: a checkpoint is data,
+    and a pickle that would build other objects (and so could run code) is refused."""
+    path = Path(path)
     if not path.is_file():
         raise InputError(f"checkpoint {path} does not exist")
     try:
-        ckpt = torch.load(path, map_location=map_location, weights_only=False)
-        saved = OmegaConf.create(ckpt["hyper_parameters"]["cfg"])
-    except (KeyError, TypeError, RuntimeError, EOFError, OSError, pickle.UnpicklingError) as exc:
+        ckpt = torch.load(path, map_location=map_location, weights_only=True)
+    except pickle.UnpicklingError as exc:
+        raise InputError(
+            f"{path} was refused: it holds objects other than tensors and plain data, and loading it could "
+            f"run code ({str(exc).splitlines()[0][:200]})"
+        ) from exc
+    except (RuntimeError, EOFError, OSError) as exc:
         raise InputError(f"{path} is not a holo checkpoint: {exc}") from exc
+    try:
+        saved = OmegaConf.create(ckpt["hyper_parameters"]["cfg"])
+        if not isinstance(ckpt["state_dict"], dict):
+            raise TypeError("state_dict is not a dict")
+    except (KeyError, TypeError, IndexError, ValueError) as exc:
+        raise InputError(f"{path} is not a holo checkpoint: {exc!r}") from exc
     return ckpt, saved
 
 
 def checkpoint_config(path: str | Path) -> DictConfig:
     """The full config a checkpoint was trained with (struct mode, so overrides are checked), for
     evaluating it on another dataroot without its YAML: ``holo eval --checkpoint CKPT data.dataroot=DIR``."""
-    _, saved = _read(Path(path))
+    _, saved = read_checkpoint(path)
     if OmegaConf.select(saved, "model.name", default="holo") == "holo":
         saved = OmegaConf.merge(MODEL_DEFAULTS, saved)
     OmegaConf.set_struct(saved, True)
@@ -82,7 +95,7 @@ def load_checkpoint(
     """Load a checkpoint. With ``cfg``: refuse one whose ``model`` section differs (naming the keys) and
     build it for ``cfg``'s grids and data settings."""
     path = Path(path)
-    ckpt, saved = _read(path, map_location)
+    ckpt, saved = read_checkpoint(path, map_location)
     if cfg is not None:
         a = _flatten({s: OmegaConf.to_container(saved[s]) for s in ARCH_SECTIONS if s in saved})
         b = _flatten({s: OmegaConf.to_container(cfg[s]) for s in ARCH_SECTIONS if s in cfg})
@@ -116,7 +129,7 @@ def load_checkpoint(
 def slim_checkpoint(src: str | Path, dst: str | Path, half: bool = True) -> Path:
     """An inference checkpoint: weights (float16 by default: half the size) and config, no optimizer
     state. It loads like a training checkpoint (weights are cast back to float32 on load)."""
-    ckpt = torch.load(src, map_location="cpu", weights_only=False)
+    ckpt, _ = read_checkpoint(src)
     state = {k: (v.half() if half and v.is_floating_point() else v) for k, v in ckpt["state_dict"].items()}
     slim = {
         "state_dict": state,

@@ -27,7 +27,7 @@ def _fit(args: argparse.Namespace) -> int:
     from holo.data.dataset import collate
     from holo.errors import InputError
     from holo.models.template import build_template
-    from holo.train.evaluate import checkpoint_config, load_checkpoint
+    from holo.train.evaluate import checkpoint_config, load_checkpoint, read_checkpoint
 
     if args.samples < 1:
         raise InputError(f"--samples must be >= 1, got {args.samples}")
@@ -60,10 +60,8 @@ def _fit(args: argparse.Namespace) -> int:
     print(OmegaConf.to_yaml({"model": {"coarse": section}}), end="")
     print(f"fitted on {len(ds.frames)} samples of split '{args.split}'")
     if args.out:
-        ckpt = torch.load(args.checkpoint, map_location="cpu", weights_only=False)
-        saved = OmegaConf.merge(
-            OmegaConf.create(ckpt["hyper_parameters"]["cfg"]), {"model": {"coarse": section}}
-        )
+        ckpt, stored = read_checkpoint(args.checkpoint)
+        saved = OmegaConf.merge(stored, {"model": {"coarse": section}})
         ckpt["hyper_parameters"]["cfg"] = OmegaConf.to_container(saved, resolve=True)
         out = Path(args.out)
         out.parent.mkdir(parents=True, exist_ok=True)

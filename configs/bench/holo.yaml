@@ -18,6 +18,8 @@ data:
   val_split: val
   train_cameras: 5
   road_width_m: 5.0
+  sdmap_drift: corrected   # subtract the SD map's recorded constant drift (uncorrected: robustness setting)
+  bev_buildings: auto      # BEV targets from the true world where the dataset has it (sdmap: the paper's)
   on_error: raise
   augment:
     resize_lim: [0.877, 1.023]

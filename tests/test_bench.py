@@ -34,3 +34,32 @@ def test_bench_json_has_the_stated_keys(tmp_path, capsys):
     assert r["runs"]["2"]["gflops"] > r["runs"]["1"]["gflops"]  # an iteration costs something
     assert r["per_iteration"]["gflops"] < 0.98 * 2  # under the paper's +0.98 GFLOPs (in MACs), tiny config
     assert "one more iteration" in capsys.readouterr().out
+
+
+def test_bench_times_the_exhaustive_search_of_template_and_coarse_to_fine(tmp_path):
+    for args in (
+        ["configs/template_oracle.yaml"],
+        ["configs/holo_synth_oracle.yaml", "model.coarse.enabled=true"],
+    ):
+        out = tmp_path / "b.json"
+        assert (
+            main(
+                [
+                    "bench",
+                    *args,
+                    "--iterations",
+                    "1",
+                    "--repeats",
+                    "1",
+                    "--warmup",
+                    "0",
+                    "--no-flops",
+                    "--json",
+                    str(out),
+                ]
+            )
+            == 0
+        )
+        stages = json.loads(out.read_text())["runs"]["1"]["stages_ms"]
+        assert ("exhaustive search" in stages) or ("coarse search" in stages)
+        assert all(v > 0 for v in stages.values())

@@ -83,6 +83,11 @@ def stage_latency(
     ms = lambda fn: 1e3 * median_seconds(fn, device, repeats, warmup)  # noqa: E731
     out: dict[str, float] = {}
     with torch.inference_mode():
+        if hasattr(model, "search"):  # the template matcher: BEV source, then the exhaustive search
+            prob, _ = model.bev_probabilities(batch)
+            out["exhaustive search"] = ms(lambda: model.search(prob, batch["map"]))
+            out["whole model"] = ms(lambda: model(batch))
+            return out
         bev = model.bev
         if bev.mode == "camera":
             images = batch["images"].flatten(0, 1)
@@ -101,6 +106,9 @@ def stage_latency(
             out["correlation (encoder + volume)"] = ms(
                 lambda: correlation_pyramid(est.encoder(phi_bev), est.encoder(phi_map), est.levels)
             )
+        if getattr(model, "coarse", None) is not None:
+            prob = batch["bev_target"] if bev.mode == "oracle" else torch.sigmoid(bev(batch)[1])
+            out["coarse search"] = ms(lambda: model.coarse.search(prob, batch["map"]))
         out["pose estimator (all iterations)"] = ms(lambda: est(phi_bev, phi_map))
         out["whole model"] = ms(lambda: model(batch))
     return out

@@ -58,10 +58,16 @@ def localization_figure(
     tile = np.clip(tile * (1 - a) + np.array([0.2, 0.4, 1.0]) * a, 0.0, 1.0)
     ax.imshow(tile, interpolation="nearest")
     path_uv = np.array([map_grid.metric_to_pixel(p[0, :2].double().cpu()).numpy() for p in out["pose_tile"]])
-    path_uv = np.vstack([map_grid.metric_to_pixel(torch.zeros(2, dtype=torch.float64)).numpy(), path_uv])
+    start = [map_grid.metric_to_pixel(torch.zeros(2, dtype=torch.float64)).numpy()]
+    if "coarse_pose_tile" in out:  # coarse-to-fine: the iterations start at the exhaustive estimate
+        coarse = out["coarse_pose_tile"][0]
+        start.append(map_grid.metric_to_pixel(coarse[:2].double().cpu()).numpy())
+        pose_arrow(ax, map_grid, coarse.tolist(), "orange", label="coarse (exhaustive search)")
+    path_uv = np.vstack([*start, path_uv])
     ax.plot(
         path_uv[:, 0], path_uv[:, 1], "o-", color="royalblue", ms=3, lw=1, label="iterates (from the prior)"
     )
+    ax.plot(*start[0], "s", color="black", ms=5, label="prior (tile centre)")
     pose_arrow(ax, map_grid, sample["pose_gt_tile"].tolist(), "green", label="ground truth")
     pose_arrow(ax, map_grid, out["pose_tile"][-1][0].tolist(), "blue", label="estimate")
     ax.legend(loc="lower right", fontsize=8)

@@ -16,7 +16,9 @@ run_variant() {
   local v=$1 run=runs/bench/$1
   [ -f "$run/eval.json" ] && return 0
   mkdir -p "$run"
-  "$HOLO" train "configs/bench/$v.yaml" --run-dir "$run" --resume > "$run/train.log" 2>&1
+  local resume=()
+  [ -f "$run/checkpoints/last.ckpt" ] && resume=(--resume)
+  "$HOLO" train "configs/bench/$v.yaml" --run-dir "$run" "${resume[@]}" > "$run/train.log" 2>&1
   "$HOLO" eval "configs/bench/$v.yaml" --checkpoint "$run/checkpoints/last.ckpt" \
     --json "$run/eval.json" > "$run/eval.txt" 2>&1
 }

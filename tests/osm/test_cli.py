@@ -133,3 +133,16 @@ def test_outside_tile_warns_and_writes_zeros(capsys, tmp_path):
             capsys, "rasterize", str(HELSINKI), "--origin", ORIGIN, "--center", "5000,0", "--out", str(out)
         )
     assert rc == 0 and not np.load(out).any()
+
+
+def test_negative_values_in_the_readmes_syntax_are_accepted(capsys, tmp_path):
+    """``--center -30,40`` and ``--offset-m -5,5`` once failed: argparse took them for options. They
+    must give exactly the tile of the unambiguous ``--center=-30,40`` form."""
+    spaced, joined = tmp_path / "a.npy", tmp_path / "b.npy"
+    common = ["rasterize", str(HELSINKI), "--origin", ORIGIN, "--size-m", "64", "--mpp", "1"]
+    rc, _, err = run(capsys, *common, "--offset-m", "-5,5", "--center", "-30,40", "--out", str(spaced))
+    assert rc == 0, err
+    rc, _, err = run(capsys, *common, "--offset-m=-5,5", "--center=-30,40", "--out", str(joined))
+    assert rc == 0, err
+    np.testing.assert_array_equal(np.load(spaced), np.load(joined))
+    assert np.load(spaced).any()

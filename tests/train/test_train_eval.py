@@ -270,3 +270,22 @@ def test_a_checkpoint_that_would_run_code_is_refused(tmp_path, capsys):
     torch.save(torch.zeros(3), tensor)
     with pytest.raises(InputError, match="not a holo checkpoint"):
         load_checkpoint(tensor)
+
+
+def test_run_directory_mixups_are_refused(trained, tmp_path):
+    """A second training into a used run dir, --resume without a checkpoint, two trainings at once and a
+    OneCycle run too short to schedule all stop with a clear message before any work."""
+    from holo.config import load_config
+    from holo.train.trainer import run_dir_lock, train
+
+    cfg_path, run = trained
+    cfg = load_config(cfg_path)
+    with pytest.raises(InputError, match="already holds a training"):
+        train(cfg, run)
+    with pytest.raises(InputError, match="--resume: .*last.ckpt does not exist"):
+        train(cfg, tmp_path / "fresh", resume=True)
+    with run_dir_lock(tmp_path / "busy"), pytest.raises(InputError, match="another training is running"):
+        train(cfg, tmp_path / "busy")
+    with pytest.raises(InputError, match=r"train.steps must be >= 3"):
+        train(load_config(cfg_path, ["train.steps=2"]), tmp_path / "short")
+    assert not (tmp_path / "fresh").exists() and not (tmp_path / "short").exists()

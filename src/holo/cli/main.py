@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import re
 import sys
 
 from holo import __version__
@@ -37,8 +38,26 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _join_negative_values(argv: list[str]) -> list[str]:
+    """``--center -30,40`` -> ``--center=-30,40``: argparse reads a value that starts with '-' and is not a
+    plain number as an option, so comma lists with a negative first value need the '=' form."""
+    out: list[str] = []
+    for arg in argv:
+        if (
+            out
+            and out[-1].startswith("--")
+            and "=" not in out[-1]
+            and re.fullmatch(r"-[\d.][\d.eE+-]*(,[-\d.eE+]+)+", arg)
+        ):
+            out[-1] = f"{out[-1]}={arg}"
+        else:
+            out.append(arg)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
+    argv = _join_negative_values(list(sys.argv[1:] if argv is None else argv))
     # Config overrides (key=value) may come anywhere after the sub-command, between its options.
     args, extra = parser.parse_known_args(argv)
     if extra:

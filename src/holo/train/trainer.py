@@ -3,7 +3,10 @@ progress bar, validation every K steps, DDP across devices and nodes, mixed prec
 
 from __future__ import annotations
 
+import fcntl
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import lightning as L
@@ -14,6 +17,7 @@ from lightning.pytorch.plugins.io import TorchCheckpointIO
 from omegaconf import DictConfig
 
 from holo.data.datamodule import HoloDataModule
+from holo.errors import InputError
 from holo.train.module import HoloModule
 
 
@@ -74,9 +78,44 @@ def build_trainer(cfg: DictConfig, run_dir: Path) -> L.Trainer:
     )
 
 
+def check_run_dir(run_dir: Path, resume: bool) -> None:
+    """Refuse what would silently mix two trainings in one run directory."""
+    last = run_dir / "checkpoints" / "last.ckpt"
+    if resume and not last.is_file():
+        raise InputError(f"--resume: {last} does not exist (drop --resume to start a new training)")
+    if not resume and any((run_dir / "checkpoints").glob("*.ckpt")):
+        raise InputError(
+            f"{run_dir} already holds a training: continue it with --resume, or choose another --run-dir"
+        )
+
+
+@contextmanager
+def run_dir_lock(run_dir: Path) -> Iterator[None]:
+    """An exclusive lock on ``run_dir`` for the process that trains there (released when it exits)."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    with open(run_dir / ".lock", "w") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError as exc:
+            raise InputError(f"another training is running in {run_dir}") from exc
+        yield
+
+
 def train(cfg: DictConfig, run_dir: str | Path, resume: bool = False) -> Path:
     """Train (or resume from ``run_dir/checkpoints/last.ckpt``); returns the path of ``last.ckpt``."""
     run_dir = Path(run_dir)
+    steps = int(cfg.train.steps)
+    if steps < 1 or (cfg.train.get("scheduler", "onecycle") == "onecycle" and steps < 3):
+        raise InputError(f"train.steps must be >= 3 with the OneCycle schedule (>= 1 without), got {steps}")
+    # DDP workers (launched with these set) share the run directory with the launching process.
+    if any(os.environ.get(k, "0") != "0" for k in ("LOCAL_RANK", "RANK", "NODE_RANK")):
+        return _train(cfg, run_dir, resume)
+    check_run_dir(run_dir, resume)
+    with run_dir_lock(run_dir):
+        return _train(cfg, run_dir, resume)
+
+
+def _train(cfg: DictConfig, run_dir: Path, resume: bool) -> Path:
     if cfg.train.get("threads"):
         # On a shared CPU, fewer intra-op threads avoid spin-waiting when cores are oversubscribed.
         torch.set_num_threads(int(cfg.train.threads))

@@ -282,7 +282,7 @@ def test_run_directory_mixups_are_refused(trained, tmp_path):
     cfg = load_config(cfg_path)
     with pytest.raises(InputError, match="already holds a training"):
         train(cfg, run)
-    with pytest.raises(InputError, match="--resume: .*last.ckpt does not exist"):
+    with pytest.raises(InputError, match=r"--resume: .*last.ckpt does not exist"):
         train(cfg, tmp_path / "fresh", resume=True)
     with run_dir_lock(tmp_path / "busy"), pytest.raises(InputError, match="another training is running"):
         train(cfg, tmp_path / "busy")

@@ -174,6 +174,8 @@ def evaluate(
 ) -> dict:
     """Run a checkpoint (or a weightless model, ``checkpoint=None``) over a split with fixed priors; returns
     the report (see ``EvalAccumulator.report``)."""
+    if limit is not None and limit < 1:
+        raise InputError(f"--limit must be >= 1, got {limit}")
     module = build_module(cfg, checkpoint)
     module.to(device)
     ds = build_dataset(cfg, split, train=False)

@@ -23,6 +23,7 @@ from holo.models.config import require
 from holo.models.estimator import CorrelationEstimator
 from holo.models.holo_ca import CrossAttentionEstimator
 from holo.models.map_encoder import MapEncoder
+from holo.models.template import build_template, margin_confidence
 
 MODEL_NAMES = ("holo", "holo_ca", "template")
 
@@ -80,6 +81,8 @@ class HOLO(nn.Module):
         out["bev_logits"], out["map_logits"] = bev_logits, map_logits
         if init is not None:
             out["coarse_pose_tile"], out["coarse_score"], out["coarse_margin"] = init, score, margin
+            # The search's margin over distant candidates says more than the iterates' spread does.
+            out["confidence"] = margin_confidence(margin)
         return out
 
 
@@ -91,8 +94,6 @@ def build_model(cfg: DictConfig) -> nn.Module:
     if name not in MODEL_NAMES:
         raise InputError(f"config field 'model.name' is {name!r}, expected one of {list(MODEL_NAMES)}")
     if name == "template":  # non-learned exhaustive search (holo.models.template)
-        from holo.models.template import build_template
-
         return build_template(cfg, bev_grid, map_grid)
     dim = int(require(cfg, "model.feature_dim"))
     n_classes = int(m.get("n_classes", 2))
@@ -159,7 +160,6 @@ def build_model(cfg: DictConfig) -> nn.Module:
         raise InputError(f"config: {exc}") from exc
     coarse = None
     if name == "holo" and OmegaConf.select(cfg, "model.coarse.enabled", default=False):
-        from holo.models.template import build_template
 
         coarse = build_template(cfg, bev_grid, map_grid, section="model.coarse", oracle=True)
     return HOLO(bev, map_encoder, estimator, (bev_grid, map_grid), coarse)

@@ -368,11 +368,14 @@ class TemplateMatcher(nn.Module):
             "map_logits": torch.log(qc) - torch.log1p(-qc),  # the map model's belief, for the map IoU
             "score": best,
             "score_margin": margin,
-            # Monotone in the margin, in [0, 1]; rank correlations are what the evaluation reads.
-            "confidence": torch.where(
-                torch.isinf(margin), torch.ones_like(margin), margin / (margin + 100.0)
-            ),
+            "confidence": margin_confidence(margin),
         }
+
+
+def margin_confidence(margin: torch.Tensor) -> torch.Tensor:
+    """A search's LLR margin over the best candidate 3 cells away -> a confidence in [0, 1] (monotone:
+    rank correlations are what evaluations read); no competitor at all counts as certain."""
+    return torch.where(torch.isinf(margin), torch.ones_like(margin), margin / (margin + 100.0))
 
 
 def _class_model(section: DictConfig | None, default: ClassModel) -> ClassModel:

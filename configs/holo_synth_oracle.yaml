@@ -44,6 +44,7 @@ model:
     yaw_scale_rad: 0.5236
   coarse:                 # coarse-to-fine (holo's own): exhaustive search first, then the iterations
     enabled: false
+    refine_iterations: null   # HOLO iterations after the search (null: model.estimator.iterations; 0: none)
     yaw_step_deg: 1.0
     # P(BEV class | distance to the map's class pixels), fitted to true BEV masks on synthetic Helsinki;
     # refit them to a camera model's own BEV with `holo fit-coarse`.

@@ -42,3 +42,4 @@ train:
   precision: 32-true
   accumulate: 1
   threads: 1               # two variants train side by side on a 2-core machine
+  init_checkpoint: null    # start from another run's weights (fine-tuning), not its optimizer state

@@ -192,7 +192,9 @@ def test_oracle_config_overfits_one_batch_in_eval_mode():
             errors = eval_errors(model, batch)
             if errors[0] < 1.0 and errors[1] < 1.0:
                 break
-    assert errors[0] < 1.0 and errors[1] < 1.0, f"eval-mode errors {errors[0]:.2f} m, {errors[1]:.2f}° after {step} steps"
+    assert errors[0] < 1.0 and errors[1] < 1.0, (
+        f"eval-mode errors {errors[0]:.2f} m, {errors[1]:.2f}° after {step} steps"
+    )
 
 
 def test_iterations_start_from_the_coarse_estimate():
@@ -227,3 +229,27 @@ def test_coarse_to_fine_finds_the_pose_before_the_iterations():
     yaw = (out["coarse_pose_tile"][:, 2] - batch["pose_gt_tile"][:, 2]).abs()
     assert (err < 1.5).all() and (yaw < math.radians(1.5)).all(), (err, yaw)
     assert len(out["pose_tile"]) == int(cfg.model.estimator.iterations)
+
+
+def test_coarse_stage_with_no_refinement_returns_the_search_estimate():
+    cfg = load_config(
+        "holo_synth_oracle.yaml", **{"model.coarse.enabled": True, "model.coarse.refine_iterations": 0}
+    )
+    model = build_model(cfg).eval()
+    batch = make_batch(cfg, batch=2, exact_warp=True)
+    with torch.no_grad():
+        out = model(batch)
+    assert len(out["pose_tile"]) == 1
+    torch.testing.assert_close(out["pose_tile"][0], out["coarse_pose_tile"])
+    cfg2 = load_config(
+        "holo_synth_oracle.yaml", **{"model.coarse.enabled": True, "model.coarse.refine_iterations": 2}
+    )
+    with torch.no_grad():
+        assert len(build_model(cfg2).eval()(batch)["pose_tile"]) == 2
+    with pytest.raises(InputError, match="refine_iterations"):
+        build_model(
+            load_config(
+                "holo_synth_oracle.yaml",
+                **{"model.coarse.enabled": True, "model.coarse.refine_iterations": 9},
+            )
+        )

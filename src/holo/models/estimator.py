@@ -81,10 +81,15 @@ class CorrelationEstimator(nn.Module):
         return uv.view(h.shape[0], self.bev_feat.height, self.bev_feat.width, 2)
 
     def forward(
-        self, phi_bev: torch.Tensor, phi_map: torch.Tensor, init_pose: torch.Tensor | None = None
+        self,
+        phi_bev: torch.Tensor,
+        phi_map: torch.Tensor,
+        init_pose: torch.Tensor | None = None,
+        iterations: int | None = None,
     ) -> dict[str, list[torch.Tensor]]:
         """Per-iteration estimates from the prior, or from ``init_pose`` [B, 3] (tile frame: a coarse
-        stage's estimate). The offset channel is measured from the starting estimate either way."""
+        stage's estimate). The offset channel is measured from the starting estimate either way.
+        ``iterations`` (default: the configured number) may be 0: the starting estimate is returned."""
         f_bev, f_map = self.encoder(phi_bev), self.encoder(phi_map)
         if init_pose is None:
             state = prior_state(self.bev, self.map_grid, phi_bev.shape[0], phi_bev.device)
@@ -94,7 +99,10 @@ class CorrelationEstimator(nn.Module):
         with float32_region(phi_bev):
             pyramid = correlation_pyramid(f_bev, f_map, self.levels)
             x0 = self.project(state.h)
-        for _ in range(self.iterations):
+        n = self.iterations if iterations is None else iterations
+        if n == 0:
+            return stack_states([state])
+        for _ in range(n):
             with float32_region(phi_bev):
                 x = self.project(state.h.detach() if self.detach_lookup else state.h)
                 feats = torch.cat([lookup(pyramid, x, self.radius), (x - x0).permute(0, 3, 1, 2)], 1)

@@ -38,11 +38,13 @@ class HOLO(nn.Module):
         estimator: nn.Module,
         grids: tuple[GridSpec, GridSpec],
         coarse: nn.Module | None = None,
+        coarse_iterations: int | None = None,
     ):
         super().__init__()
         self.bev, self.map_encoder, self.estimator = bev, map_encoder, estimator
         self.bev_grid, self.map_grid = grids
         self.coarse = coarse
+        self.coarse_iterations = coarse_iterations  # refinement iterations after the coarse stage
 
     def check_batch(self, batch: dict[str, torch.Tensor]) -> None:
         m = batch.get("map")
@@ -76,7 +78,7 @@ class HOLO(nn.Module):
             # the oracle) over the tile gives the estimate the iterations start from.
             prob = batch["bev_target"] if self.bev.mode == "oracle" else torch.sigmoid(bev_logits.detach())
             init, score, margin = self.coarse.search(prob.float(), batch["map"])
-        kw = {} if init is None else {"init_pose": init}
+        kw = {} if init is None else {"init_pose": init, "iterations": self.coarse_iterations}
         out: dict[str, Any] = self.estimator(phi_bev, phi_map, **kw)
         out["bev_logits"], out["map_logits"] = bev_logits, map_logits
         if init is not None:
@@ -158,8 +160,13 @@ def build_model(cfg: DictConfig) -> nn.Module:
         if isinstance(exc, InputError):
             raise
         raise InputError(f"config: {exc}") from exc
-    coarse = None
+    coarse, refine = None, None
     if name == "holo" and OmegaConf.select(cfg, "model.coarse.enabled", default=False):
-
         coarse = build_template(cfg, bev_grid, map_grid, section="model.coarse", oracle=True)
-    return HOLO(bev, map_encoder, estimator, (bev_grid, map_grid), coarse)
+        refine = OmegaConf.select(cfg, "model.coarse.refine_iterations", default=None)
+        if refine is not None and not 0 <= int(refine) <= estimator.iterations:
+            raise InputError(
+                f"model.coarse.refine_iterations must be in [0, {estimator.iterations}] or null, got {refine}"
+            )
+        refine = None if refine is None else int(refine)
+    return HOLO(bev, map_encoder, estimator, (bev_grid, map_grid), coarse, refine)

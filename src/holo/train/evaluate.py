@@ -43,13 +43,18 @@ MODEL_DEFAULTS = {
     "model": {
         "coarse": {
             "enabled": False,
+            "refine_iterations": None,
             "yaw_step_deg": 1.0,
             "road": {
                 "bands_m": [1.0, 2.0, 3.0, 4.0, 5.0, 6.0],
                 "probs": [0.99, 0.917, 0.682, 0.267, 0.079, 0.02, 0.01],
                 "marginal": 0.18,
             },
-            "building": {"bands_m": [0.0, 1.0, 3.0], "probs": [0.974, 0.254, 0.032, 0.069], "marginal": 0.358},
+            "building": {
+                "bands_m": [0.0, 1.0, 3.0],
+                "probs": [0.974, 0.254, 0.032, 0.069],
+                "marginal": 0.358,
+            },
         }
     }
 }

@@ -123,6 +123,16 @@ def _train(cfg: DictConfig, run_dir: Path, resume: bool) -> Path:
     trainer = build_trainer(cfg, run_dir)
     last = run_dir / "checkpoints" / "last.ckpt"
     module = HoloModule(cfg)
+    init = cfg.train.get("init_checkpoint")
+    if init and not (resume and last.is_file()):
+        # Fine-tuning: start from another run's weights (not its optimizer or schedule).
+        from holo.train.evaluate import read_checkpoint
+
+        state = read_checkpoint(init)[0]["state_dict"]
+        try:
+            module.load_state_dict({k: v.float() if v.dtype == torch.float16 else v for k, v in state.items()})
+        except RuntimeError as exc:
+            raise InputError(f"train.init_checkpoint {init} does not fit this model: {exc}") from exc
     trainer.fit(
         module, datamodule=HoloDataModule(cfg), ckpt_path=str(last) if resume and last.is_file() else None
     )

@@ -49,6 +49,7 @@ def _fit(args: argparse.Namespace) -> int:
         road, building = matcher.fit_class_models(batches)
     section = {
         "enabled": True,
+        "refine_iterations": args.refine_iterations,
         "yaw_step_deg": float(OmegaConf.select(cfg, "model.coarse.yaw_step_deg", default=1.0)),
         "road": {"bands_m": list(road.bands_m), "probs": list(road.probs), "marginal": road.marginal},
         "building": {
@@ -78,6 +79,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--split", default="train", help="split the samples come from (default train)")
     p.add_argument("--samples", type=int, default=256, help="samples, evenly spread over the split")
     p.add_argument("--out", help="write a copy of the checkpoint with the fitted coarse stage enabled")
+    p.add_argument(
+        "--refine-iterations",
+        type=int,
+        help="HOLO iterations after the search in the written checkpoint (default: all; 0: none)",
+    )
     p.add_argument("--workers", type=int, default=0)
     p.add_argument("overrides", nargs="*", help="config overrides key=value")
     p.set_defaults(func=_fit)

@@ -7,6 +7,7 @@ from holo import Localizer
 from holo.data.datamodule import build_dataset
 from holo.data.dataset import collate
 from holo.errors import InputError
+from holo.osm import read_osm, resolve_origin
 from holo.train.module import world_poses
 
 
@@ -32,7 +33,9 @@ def test_localizer_matches_the_evaluation_pipeline(setup):
     sample = ds[0]
     imgs, k, r, t = _inputs(ds, 0)
     lm = ds.adapter.location_maps(ds.frames[0].location, with_hd=False)
-    res = loc.localize(imgs, k, r, t, sample["pose_prior"].numpy(), lm.osm_path, origin=lm.origin)
+    # The SD map aligned as the dataset aligns it (its recorded drift corrected through offset_m).
+    sd = read_osm(lm.osm_path, resolve_origin(lm.origin, lm.offset_m), progress=False)
+    res = loc.localize(imgs, k, r, t, sample["pose_prior"].numpy(), sd)
     assert res.pose.shape == (1, 3) and np.isfinite(res.pose).all()
     assert res.per_iteration.shape == (1, 6, 3) and res.homography.shape == (1, 3, 3)
     assert 0 < res.confidence[0] <= 1
@@ -49,8 +52,7 @@ def test_localizer_matches_the_evaluation_pipeline(setup):
         np.stack([r, r1]),
         np.stack([t, t1]),
         np.stack([sample["pose_prior"].numpy(), ds[1]["pose_prior"].numpy()]),
-        lm.osm_path,
-        lm.origin,
+        sd,
     )
     np.testing.assert_allclose(two.pose[0], res.pose[0], atol=1e-3)
 

@@ -70,7 +70,7 @@ def read_checkpoint(path: str | Path, map_location: str = "cpu") -> tuple[dict, 
         ckpt = torch.load(path, map_location=map_location, weights_only=True)
     except pickle.UnpicklingError as exc:
         if "Unsupported global" not in str(exc):  # not a pickle that names code: just not a checkpoint
-            raise InputError(f"{path} is not a holo checkpoint: {str(exc).splitlines()[-1][:200]}") from exc
+            raise InputError(f"{path} is not a holo checkpoint (not a readable torch file)") from exc
         raise InputError(
             f"{path} was refused: it holds objects other than tensors and plain data, and loading it could "
             f"run code ({str(exc).splitlines()[0][:200]})"

@@ -51,12 +51,8 @@ def _fit(args: argparse.Namespace) -> int:
         "enabled": True,
         "refine_iterations": args.refine_iterations,
         "yaw_step_deg": float(OmegaConf.select(cfg, "model.coarse.yaw_step_deg", default=1.0)),
-        "road": {"bands_m": list(road.bands_m), "probs": list(road.probs), "marginal": road.marginal},
-        "building": {
-            "bands_m": list(building.bands_m),
-            "probs": list(building.probs),
-            "marginal": building.marginal,
-        },
+        "road": road.as_config(),
+        "building": building.as_config(),
     }
     print(OmegaConf.to_yaml({"model": {"coarse": section}}), end="")
     print(f"fitted on {len(ds.frames)} samples of split '{args.split}'")

@@ -49,6 +49,10 @@ class ClassModel:
     probs: tuple[float, ...]
     marginal: float
 
+    def as_config(self) -> dict:
+        """The config section (``model.template.road`` etc.) that ``_class_model`` reads back."""
+        return {"bands_m": list(self.bands_m), "probs": list(self.probs), "marginal": self.marginal}
+
     def __post_init__(self) -> None:
         if len(self.probs) != len(self.bands_m) + 1:
             raise InputError(

@@ -18,6 +18,7 @@ from holo.data.datamodule import build_dataset
 from holo.data.dataset import collate
 from holo.errors import InputError
 from holo.metrics import format_table
+from holo.models.template import DEFAULT_BUILDING, DEFAULT_ROAD
 from holo.train.module import EvalAccumulator, HoloModule
 
 #: Config sections that must match between a checkpoint and the evaluation config. The grids and data
@@ -45,16 +46,8 @@ MODEL_DEFAULTS = {
             "enabled": False,
             "refine_iterations": None,
             "yaw_step_deg": 1.0,
-            "road": {
-                "bands_m": [1.0, 2.0, 3.0, 4.0, 5.0, 6.0],
-                "probs": [0.99, 0.917, 0.682, 0.267, 0.079, 0.02, 0.01],
-                "marginal": 0.18,
-            },
-            "building": {
-                "bands_m": [0.0, 1.0, 3.0],
-                "probs": [0.974, 0.254, 0.032, 0.069],
-                "marginal": 0.358,
-            },
+            "road": DEFAULT_ROAD.as_config(),
+            "building": DEFAULT_BUILDING.as_config(),
         }
     }
 }

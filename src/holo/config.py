@@ -56,6 +56,7 @@ COMMON_DEFAULTS: dict = {
         "threads": None,
         "init_checkpoint": None,
         "init_modules": None,
+        "stage": "full",  # bev: train camera BEV segmentation only (map encoder, estimator untouched)
     },
 }
 

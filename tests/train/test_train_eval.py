@@ -347,3 +347,49 @@ def test_init_modules_take_a_holo_runs_perception_into_a_matcher(trained, synth_
     for k, v in matcher.state_dict().items():
         if k.startswith(("model.bev.", "model.map_encoder.")):
             torch.testing.assert_close(v, holo_state[k], msg=k)
+
+
+def test_bev_stage_trains_perception_only_and_learns_it(synth_root, tmp_path):
+    """train.stage=bev: the BEV perception learns its segmentation (IoU in eval mode), nothing else moves."""
+    from holo.data.datamodule import HoloDataModule
+    from holo.metrics import IoUAccumulator
+    from holo.train.module import HoloModule
+
+    cfg = synth_config(synth_root)
+    OmegaConf.set_struct(cfg, False)
+    cfg.train.update({**TRAIN, "batch_size": 2, "stage": "bev"})
+    cfg.data.augment = {"resize_lim": [1.0, 1.0], "bot_pct_lim": [0.0, 0.0], "rot_lim_deg": [0.0, 0.0], "flip": False}
+    OmegaConf.set_struct(cfg, True)
+    torch.manual_seed(0)
+    module = HoloModule(cfg)
+    dm = HoloDataModule(cfg)
+    dm.setup("fit")
+    batch = next(iter(dm.train_dataloader()))
+    before = {k: v.clone() for k, v in module.model.state_dict().items()}
+
+    def iou() -> float:
+        module.eval()
+        with torch.no_grad():
+            _, logits = module.model.bev(batch)
+        acc = IoUAccumulator(("road", "building"))
+        acc.update(logits.sigmoid(), batch["bev_target"])
+        module.train()
+        return acc.compute()["road"]
+
+    start = iou()
+    opt = torch.optim.Adam(module.model.bev.parameters(), lr=3e-3)
+    for _ in range(60):
+        opt.zero_grad()
+        module.training_step(batch, 0).backward()
+        opt.step()
+    end = iou()
+    assert end > max(60.0, start + 20.0)
+    after = module.model.state_dict()
+    changed = {k.split(".")[0] for k in after if not torch.equal(after[k], before[k])}
+    assert changed == {"bev"}
+
+    oracle = synth_config(synth_root, base="holo_synth_oracle.yaml")
+    OmegaConf.set_struct(oracle, False)
+    oracle.train.stage = "bev"
+    with pytest.raises(InputError, match="train.stage=bev"):
+        HoloModule(oracle)

@@ -9,10 +9,13 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from holo.errors import HoloError
+from holo.errors import HoloError, InputError
 from holo.inference import confidence_from_iterates, world_poses
 from holo.metrics import IoUAccumulator, LocalizationMetrics
 from holo.models import build_loss, build_model
+
+
+TRAIN_STAGES = ("full", "bev")  # bev: camera BEV segmentation only (a cheaper first stage)
 
 
 class NonFiniteLossError(HoloError):
@@ -102,6 +105,13 @@ class HoloModule(L.LightningModule):
         self.cfg = cfg
         self.model = build_model(cfg) if model is None else model
         self.loss = build_loss(cfg)
+        self.stage = str(cfg.train.get("stage", "full"))
+        if self.stage not in TRAIN_STAGES:
+            raise InputError(f"config field 'train.stage' is {self.stage!r}, expected one of {list(TRAIN_STAGES)}")
+        if self.stage == "bev" and not (
+            hasattr(self.model, "bev") and getattr(self.model.bev, "mode", None) == "camera"
+        ):
+            raise InputError("train.stage=bev trains camera BEV perception: it needs model.bev_input=camera")
         self.val_acc = EvalAccumulator()
         self.skipped: list[str] = []
 
@@ -112,8 +122,16 @@ class HoloModule(L.LightningModule):
         self.skipped += batch.get("skipped", [])
         if "pose_gt" not in batch:  # every sample of the batch was skipped
             return None
-        out = self.model(batch)
-        total, terms = self.loss(out, batch)
+        if self.stage == "bev":
+            # BEV segmentation alone: the pose terms (thousands, against ~300 for the weighted BCE)
+            # would otherwise take most of the clipped gradient norm from the perception they share.
+            _, bev_logits = self.model.bev(batch)
+            bce = self.loss.bce(bev_logits, batch["bev_target"])
+            total = self.loss.lambda_sem * bce
+            terms = {"bce_bev": bce.detach(), "total": total.detach()}
+        else:
+            out = self.model(batch)
+            total, terms = self.loss(out, batch)
         if not torch.isfinite(total):
             raise NonFiniteLossError(
                 f"non-finite loss {float(total.detach())} at global step {self.global_step} (batch {batch_idx}, samples "

@@ -43,6 +43,16 @@ class SaveOnSigterm(L.Callback):
             trainer.save_checkpoint(self.last)
 
 
+def _strategy(cfg: DictConfig, multi: bool) -> str:
+    s = str(cfg.train.get("strategy", "auto"))
+    if s == "auto" and multi:
+        s = "ddp"
+    if s == "ddp" and cfg.train.get("stage", "full") == "bev":
+        # The BEV stage leaves the map encoder and estimator without gradients, which plain DDP refuses.
+        s = "ddp_find_unused_parameters_true"
+    return s
+
+
 def build_trainer(cfg: DictConfig, run_dir: Path) -> L.Trainer:
     t = cfg.train
     devices = t.get("devices", 1)
@@ -65,7 +75,7 @@ def build_trainer(cfg: DictConfig, run_dir: Path) -> L.Trainer:
         accelerator=t.get("accelerator", "auto"),
         devices=devices,
         num_nodes=num_nodes,
-        strategy=t.get("strategy", "ddp" if multi else "auto"),
+        strategy=_strategy(cfg, multi),
         precision=t.get("precision", "32-true"),
         gradient_clip_val=float(t.get("grad_clip", 1.0)),
         accumulate_grad_batches=int(t.get("accumulate", 1)),

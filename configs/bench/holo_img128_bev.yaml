@@ -16,7 +16,7 @@ model:
 
 train:
   stage: bev
-  steps: 2400
-  val_every: 600
+  steps: 1800
+  val_every: 450
   ckpt_every: 100
   threads: 2

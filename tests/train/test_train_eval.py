@@ -319,6 +319,36 @@ def test_sigterm_saves_last_checkpoint_and_exits_143(synth_root, tmp_path, monke
     assert sorted(p.name for p in last.parent.iterdir()) == ["last.ckpt"]
 
 
+def test_sigterm_to_the_process_group_with_loader_workers_still_saves(synth_root, tmp_path):
+    """A batch scheduler signals every process of the job: the loader workers must outlive the main
+    process's checkpoint (a worker killed by SIGTERM used to crash the run before it saved)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    cfg_path = run_config(synth_root, tmp_path, steps=400, ckpt_every=2, val_every=1000, num_workers=1)
+    run = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "holo", "train", str(cfg_path), "--run-dir", str(run)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,  # its own process group, as a job under a batch scheduler
+        env={**os.environ, "OMP_NUM_THREADS": "1"},
+    )
+    deadline = time.monotonic() + 240
+    while not (run / "checkpoints" / "step0000002.ckpt").exists():
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143, err[-2000:]
+    assert "stopped by SIGTERM" in err and "killed by signal" not in err
+    assert torch.load(run / "checkpoints" / "last.ckpt", weights_only=False)["global_step"] >= 2
+
+
 def test_orienternet_trains_and_evaluates_through_the_cli(synth_root, tmp_path):
     cfg_path = run_config(
         synth_root, tmp_path, base="orienternet_synth_oracle.yaml", steps=3, val_every=3, ckpt_every=3
@@ -358,7 +388,12 @@ def test_bev_stage_trains_perception_only_and_learns_it(synth_root, tmp_path):
     cfg = synth_config(synth_root)
     OmegaConf.set_struct(cfg, False)
     cfg.train.update({**TRAIN, "batch_size": 2, "stage": "bev"})
-    cfg.data.augment = {"resize_lim": [1.0, 1.0], "bot_pct_lim": [0.0, 0.0], "rot_lim_deg": [0.0, 0.0], "flip": False}
+    cfg.data.augment = {
+        "resize_lim": [1.0, 1.0],
+        "bot_pct_lim": [0.0, 0.0],
+        "rot_lim_deg": [0.0, 0.0],
+        "flip": False,
+    }
     OmegaConf.set_struct(cfg, True)
     torch.manual_seed(0)
     module = HoloModule(cfg)
@@ -391,5 +426,5 @@ def test_bev_stage_trains_perception_only_and_learns_it(synth_root, tmp_path):
     oracle = synth_config(synth_root, base="holo_synth_oracle.yaml")
     OmegaConf.set_struct(oracle, False)
     oracle.train.stage = "bev"
-    with pytest.raises(InputError, match="train.stage=bev"):
+    with pytest.raises(InputError, match=r"train\.stage=bev"):
         HoloModule(oracle)

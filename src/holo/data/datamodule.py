@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import signal
 from pathlib import Path
 
 import lightning as L
@@ -109,6 +110,13 @@ def build_dataset(
     )
 
 
+def _ignore_sigterm(worker_id: int) -> None:
+    """Loader workers ignore SIGTERM: a batch scheduler signals the whole process group, and a worker
+    that died of it would crash the training before it saves ``last.ckpt`` (the main process stops
+    them once it has)."""
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+
 class HoloDataModule(L.LightningDataModule):
     """Train and validation loaders of a config (``data.train_split`` / ``data.val_split``)."""
 
@@ -141,6 +149,7 @@ class HoloDataModule(L.LightningDataModule):
             pin_memory=torch.cuda.is_available(),
             drop_last=shuffle,
             persistent_workers=False,
+            worker_init_fn=_ignore_sigterm,
         )
 
     def train_dataloader(self) -> DataLoader:

@@ -14,7 +14,6 @@ from holo.inference import confidence_from_iterates, world_poses
 from holo.metrics import IoUAccumulator, LocalizationMetrics
 from holo.models import build_loss, build_model
 
-
 TRAIN_STAGES = ("full", "bev")  # bev: camera BEV segmentation only (a cheaper first stage)
 
 
@@ -107,7 +106,9 @@ class HoloModule(L.LightningModule):
         self.loss = build_loss(cfg)
         self.stage = str(cfg.train.get("stage", "full"))
         if self.stage not in TRAIN_STAGES:
-            raise InputError(f"config field 'train.stage' is {self.stage!r}, expected one of {list(TRAIN_STAGES)}")
+            raise InputError(
+                f"config field 'train.stage' is {self.stage!r}, expected one of {list(TRAIN_STAGES)}"
+            )
         if self.stage == "bev" and not (
             hasattr(self.model, "bev") and getattr(self.model.bev, "mode", None) == "camera"
         ):

@@ -116,7 +116,7 @@ def test_fitted_class_models_recover_the_world():
         road=ClassModel(bands_m=(2.0, 5.0), probs=(0.5, 0.5, 0.5), marginal=0.5),
         building=ClassModel(bands_m=(0.0,), probs=(0.5, 0.5), marginal=0.5),
     )
-    road, building = TemplateMatcher(bev, map_grid, 30.0, 30.0, **bands).fit_class_models(
+    (road,), (building,) = TemplateMatcher(bev, map_grid, 30.0, 30.0, **bands).fit_class_models(
         [_batch(World(4), bev, map_grid, POSES)]
     )
     assert road.probs[0] > 0.95 and 0.2 < road.probs[1] < 0.8 and road.probs[2] < 0.05
@@ -242,3 +242,33 @@ def test_evaluate_without_a_checkpoint(synth_root, tmp_path):
     assert rep["ape_m"] < rep["prior"]["ape_m"]
     with pytest.raises(InputError, match="--checkpoint"):
         evaluate(load_full(CONFIGS / "holo_synth_oracle.yaml"), None)
+
+
+def test_range_rings_fit_a_blurred_far_bev_apart_and_equal_models_change_nothing():
+    """Per-ring class models: a BEV exact near the ego and uninformative beyond 10 m fits a sharp near
+    ring and a flat far one; with the same model in every ring the scores are those of one ring."""
+    bev, map_grid = GridSpec(128, 128, 0.5), GridSpec(128, 128, 1.0)
+    batch = _batch(World(4), bev, map_grid, POSES)
+    flat = dict(
+        road=ClassModel(bands_m=(2.0, 5.0), probs=(0.5, 0.5, 0.5), marginal=0.5),
+        building=ClassModel(bands_m=(0.0,), probs=(0.5, 0.5), marginal=0.5),
+    )
+    matcher = TemplateMatcher(bev, map_grid, 30.0, 30.0, rings_m=(10.0,), **flat)
+    near = matcher.rings[0].bool()
+    blurred = dict(
+        batch, bev_target=torch.where(near, batch["bev_target"], torch.full_like(batch["bev_target"], 0.3))
+    )
+    road, building = matcher.fit_class_models([blurred])
+    assert road[0].probs[0] > 0.95 and road[0].probs[2] < 0.05
+    assert all(abs(p - 0.3) < 0.02 for p in (*road[1].probs, *building[1].probs))
+
+    one = TemplateMatcher(bev, map_grid, 30.0, 30.0, **EXACT)
+    three = TemplateMatcher(bev, map_grid, 30.0, 30.0, rings_m=(8.0, 16.0), **EXACT)
+    q1, q3 = one.map_probabilities(batch["map"][:, :2]), three.map_probabilities(batch["map"][:, :2])
+    assert q3.shape[1] == 3
+    s1, s3 = one.scores(batch["bev_target"], q1), three.scores(batch["bev_target"], q3)
+    fin = torch.isfinite(s1)
+    assert torch.equal(fin, torch.isfinite(s3))
+    assert torch.allclose(s1[fin], s3[fin], rtol=1e-4, atol=1e-4 * float(s1[fin].abs().max()))
+    with pytest.raises(InputError, match="range rings"):
+        TemplateMatcher(bev, map_grid, 30.0, 30.0, rings_m=(8.0,), road=(EXACT["road"],) * 3)

@@ -27,7 +27,7 @@ def _fit(args: argparse.Namespace) -> int:
     from holo.data.dataset import collate
     from holo.errors import InputError
     from holo.inference import checkpoint_config, load_model, read_checkpoint
-    from holo.models.template import build_template
+    from holo.models.template import build_template, class_models_config
 
     if args.samples < 1:
         raise InputError(f"--samples must be >= 1, got {args.samples}")
@@ -37,6 +37,7 @@ def _fit(args: argparse.Namespace) -> int:
         raise InputError(f"{args.checkpoint}: fit-coarse needs a HOLO checkpoint (model.name=holo)")
     bev_grid, map_grid = grids(cfg)
     matcher = build_template(cfg, bev_grid, map_grid, section="model.coarse", oracle=True)
+    matcher.set_rings(tuple(args.rings_m))
     if model.bev.mode == "camera":
         matcher.bev = model.bev
     ds = build_dataset(cfg, args.split, train=False)
@@ -50,8 +51,9 @@ def _fit(args: argparse.Namespace) -> int:
         "enabled": True,
         "refine_iterations": args.refine_iterations,
         "yaw_step_deg": float(OmegaConf.select(cfg, "model.coarse.yaw_step_deg", default=1.0)),
-        "road": road.as_config(),
-        "building": building.as_config(),
+        "rings_m": list(matcher.rings_m),
+        "road": class_models_config(road),
+        "building": class_models_config(building),
     }
     print(OmegaConf.to_yaml({"model": {"coarse": section}}), end="")
     print(f"fitted on {len(ds.frames)} samples of split '{args.split}'")
@@ -66,6 +68,15 @@ def _fit(args: argparse.Namespace) -> int:
     return 0
 
 
+def _rings(text: str) -> tuple[float, ...]:
+    if text.strip().lower() in ("", "none"):
+        return ()
+    try:
+        return tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected metres like 10,20 or 'none', got {text!r}") from None
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("fit-coarse", help="fit the coarse stage's class models to a checkpoint's own BEV")
     p.add_argument("--checkpoint", required=True, help="HOLO checkpoint whose BEV the stage is fitted to")
@@ -76,6 +87,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--refine-iterations",
         type=int,
         help="HOLO iterations after the search in the written checkpoint (default: all; 0: none)",
+    )
+    p.add_argument(
+        "--rings-m",
+        type=_rings,
+        default=(10.0, 20.0),
+        help="range rings from the ego (metres, comma-separated; 'none': one ring), each with its own class models",
     )
     p.add_argument("--workers", type=int, default=0, help="data loader worker processes")
     p.add_argument("overrides", nargs="*", help="config overrides key=value")

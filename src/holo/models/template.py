@@ -19,6 +19,7 @@ parabolas through its neighbours. Outputs follow docs/model.md (one iteration); 
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -102,8 +103,9 @@ class TemplateMatcher(PoseVolume):
         map_grid: GridSpec,
         noise_m: float,
         noise_deg: float,
-        road: ClassModel = DEFAULT_ROAD,
-        building: ClassModel = DEFAULT_BUILDING,
+        road: ClassModel | tuple[ClassModel, ...] = DEFAULT_ROAD,
+        building: ClassModel | tuple[ClassModel, ...] = DEFAULT_BUILDING,
+        rings_m: tuple[float, ...] = (),
         yaw_step_deg: float = 1.0,
         yaw_margin_deg: float = 3.0,
         translation_margin_m: float = 3.0,
@@ -123,8 +125,44 @@ class TemplateMatcher(PoseVolume):
             )
         except InputError as exc:
             raise InputError(f"model.template: {exc}") from exc
-        self.classes = (road, building)
+        self._check_rings(rings_m)
+        n_rings = len(rings_m) + 1
+        per_ring = []
+        for name, cm in (("road", road), ("building", building)):
+            models = (cm,) * n_rings if isinstance(cm, ClassModel) else tuple(cm)
+            if len(models) != n_rings:
+                raise InputError(
+                    f"model.template.{name}: {len(models)} class models for {n_rings} range rings (rings_m {list(rings_m)})"
+                )
+            if len({m.bands_m for m in models}) != 1:
+                raise InputError(f"model.template.{name}: every range ring needs the same bands_m")
+            per_ring.append(models)
+        #: Class models (road, building) per range ring: a camera BEV blurs with the distance from the ego.
+        self.ring_models = tuple(zip(*per_ring, strict=True))
+        self.classes = self.ring_models[0]  # the bands; the nearest ring's probabilities for map_logits
+        self.rings_m = tuple(float(r) for r in rings_m)
+        self.register_buffer("rings", self._ring_masks(), False)
         self.bev = bev
+
+    @staticmethod
+    def _check_rings(rings_m: tuple[float, ...]) -> None:
+        if list(rings_m) != sorted(rings_m) or any(not r > 0 for r in rings_m):
+            raise InputError(f"model.template.rings_m must be increasing and > 0, got {list(rings_m)}")
+
+    def set_rings(self, rings_m: tuple[float, ...]) -> None:
+        """New range rings, every ring starting from the nearest ring's class models (then refit them)."""
+        self._check_rings(rings_m)
+        self.rings_m = tuple(float(r) for r in rings_m)
+        self.ring_models = (self.classes,) * (len(rings_m) + 1)
+        self.rings = self._ring_masks().to(self.rings.device)
+
+    def _ring_masks(self) -> torch.Tensor:
+        """[R, Hb, Wb] 0/1: the BEV pixels whose centre lies in each ring of distance from the ego."""
+        g = self.bev_grid
+        uv = g.pixel_centers(torch.float64)
+        r = (uv - torch.tensor([g.width / 2.0, g.height / 2.0], dtype=torch.float64)).norm(dim=-1) * g.mpp
+        bounds = (0.0, *self.rings_m, math.inf)
+        return torch.stack([((r >= lo) & (r < hi)).float() for lo, hi in itertools.pairwise(bounds)])
 
     def band_levels(self, map_input: torch.Tensor) -> torch.Tensor:
         """[B, 2, Hm, Wm] map input -> [B, 2, Hm, Wm] long: per class, the index of the pixel's band."""
@@ -139,27 +177,42 @@ class TemplateMatcher(PoseVolume):
         return torch.cat(out, 1)
 
     def map_probabilities(self, map_input: torch.Tensor) -> torch.Tensor:
-        """[B, 2, Hm, Wm] map input -> q [B, 2, Hm, Wm]: P(BEV class | map) per tile pixel."""
+        """[B, 2, Hm, Wm] map input -> q [B, R, 2, Hm, Wm]: P(BEV class | map) per tile pixel, for the
+        BEV pixels of each range ring."""
         level = self.band_levels(map_input)
         return torch.stack(
-            [torch.tensor(cm.probs, device=level.device)[level[:, c]] for c, cm in enumerate(self.classes)], 1
+            [
+                torch.stack(
+                    [torch.tensor(cm.probs, device=level.device)[level[:, c]] for c, cm in enumerate(models)],
+                    1,
+                )
+                for models in self.ring_models
+            ],
+            1,
         )
 
     def _prefilter(self, bev_prob: torch.Tensor) -> torch.Tensor:
-        """[B, 2, Hb, Wb] -> [B, 3, Hb, Wb]: probabilities and footprint, box-filtered to the map resolution."""
+        """[B, 2, Hb, Wb] -> [B, 3R, Hb, Wb]: per range ring, the probabilities and the footprint inside
+        it, box-filtered to the map resolution."""
         # Zero padding: the footprint's edge gets the same blur as the probabilities.
-        return self.prefilter(torch.cat([bev_prob.float(), torch.ones_like(bev_prob[:, :1])], 1))
+        rings = self.rings.to(bev_prob.device)[None, :, None]  # [1, R, 1, Hb, Wb]
+        src = torch.cat([bev_prob.float(), torch.ones_like(bev_prob[:, :1])], 1)[:, None] * rings
+        return self.prefilter(src.flatten(1, 2))
 
     @torch.no_grad()
-    def fit_class_models(self, batches: Iterable[dict[str, torch.Tensor]]) -> tuple[ClassModel, ClassModel]:
-        """Maximum-likelihood ``probs`` and ``marginal`` of both classes for the current bands.
+    def fit_class_models(
+        self, batches: Iterable[dict[str, torch.Tensor]]
+    ) -> tuple[tuple[ClassModel, ...], tuple[ClassModel, ...]]:
+        """Maximum-likelihood ``probs`` and ``marginal`` of both classes for the current bands, one
+        model per range ring: ``(road models, building models)``.
 
         Each batch needs ``map``, ``H_gt`` and ``bev_target`` (oracle) or the BEV model's inputs: the BEV is
-        projected into the tile at the true pose and its probability averaged per band over the footprint.
+        projected into the tile at the true pose and its probability averaged per band over each ring.
         """
+        n_rings = len(self.ring_models)
         n_levels = [len(cm.bands_m) + 1 for cm in self.classes]
-        hits = [torch.zeros(n, dtype=torch.float64) for n in n_levels]
-        count = [torch.zeros(n, dtype=torch.float64) for n in n_levels]
+        hits = [[torch.zeros(n, dtype=torch.float64) for n in n_levels] for _ in range(n_rings)]
+        count = [[torch.zeros(n, dtype=torch.float64) for n in n_levels] for _ in range(n_rings)]
         g = self.map_grid
         for batch in batches:
             src = self._prefilter(self.bev_probabilities(batch)[0])
@@ -169,20 +222,26 @@ class TemplateMatcher(PoseVolume):
             )
             b = self.bev_grid
             norm = torch.stack([2 * bev_uv[..., 0] / b.width - 1, 2 * bev_uv[..., 1] / b.height - 1], -1)
-            vals = F.grid_sample(src, norm.view(-1, g.height, g.width, 2).float(), align_corners=False)
-            level, fp = self.band_levels(batch["map"][:, :2]), vals[:, 2].double()
-            for c in range(2):
-                # vals[:, c] is p * fp already (zeros outside the BEV); fp weighs the partial edge cells.
-                hits[c] += torch.bincount(level[:, c].flatten(), vals[:, c].double().flatten(), n_levels[c])
-                count[c] += torch.bincount(level[:, c].flatten(), fp.flatten(), n_levels[c])
-        fitted = []
-        for c, cm in enumerate(self.classes):
-            probs = (hits[c] / count[c].clamp(min=1e-9)).clamp(0.01, 0.99)
-            marginal = float((hits[c].sum() / count[c].sum().clamp(min=1e-9)).clamp(0.01, 0.99))
-            fitted.append(
-                ClassModel(cm.bands_m, tuple(round(float(v), 3) for v in probs), round(marginal, 3))
-            )
-        return fitted[0], fitted[1]
+            vals = F.grid_sample(
+                src, norm.view(-1, g.height, g.width, 2).float(), align_corners=False
+            ).double()
+            level = self.band_levels(batch["map"][:, :2])
+            for r in range(n_rings):
+                p, fp = vals[:, 3 * r : 3 * r + 2], vals[:, 3 * r + 2]
+                for c in range(2):
+                    # p is probability x footprint already (zeros outside the ring); fp weighs partial cells.
+                    flat = level[:, c].flatten()
+                    hits[r][c] += torch.bincount(flat, p[:, c].flatten(), n_levels[c])
+                    count[r][c] += torch.bincount(flat, fp.flatten(), n_levels[c])
+        fitted: list[list[ClassModel]] = [[], []]
+        for r in range(n_rings):
+            for c, cm in enumerate(self.classes):
+                probs = (hits[r][c] / count[r][c].clamp(min=1e-9)).clamp(0.01, 0.99)
+                marginal = float((hits[r][c].sum() / count[r][c].sum().clamp(min=1e-9)).clamp(0.01, 0.99))
+                fitted[c].append(
+                    ClassModel(cm.bands_m, tuple(round(float(v), 3) for v in probs), round(marginal, 3))
+                )
+        return tuple(fitted[0]), tuple(fitted[1])
 
     def bev_probabilities(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
         """(probabilities [B, 2, Hb, Wb], logits) of the BEV being matched."""
@@ -209,16 +268,17 @@ class TemplateMatcher(PoseVolume):
                 )
 
     def scores(self, bev_prob: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
-        """LLR of every candidate: [B, n_yaw, 2r+1, 2r+1] (rows: shift in v, columns: in u); -inf off the disk."""
-        pi = torch.tensor([cm.marginal for cm in self.classes], dtype=q.dtype, device=q.device)[
-            None, :, None, None
-        ]
+        """LLR of every candidate: [B, n_yaw, 2r+1, 2r+1] (rows: shift in v, columns: in u); -inf off the
+        disk. ``q`` [B, R, 2, Hm, Wm] from ``map_probabilities``."""
+        pi = torch.tensor(
+            [[cm.marginal for cm in models] for models in self.ring_models], dtype=q.dtype, device=q.device
+        )[None, :, :, None, None]
         qc = q.clamp(EPS, 1 - EPS)
         a = torch.log(qc) - torch.log1p(-qc) - (torch.log(pi) - torch.log1p(-pi))
-        b = (torch.log1p(-qc) - torch.log1p(-pi)).sum(1, keepdim=True)
-        # BEV channels p_road, p_building, footprint against A_road, A_building, Σ B: the footprint
-        # multiplies p in the resampling (zero padding), so one grid_sample gives p * fp and fp alike.
-        return self.mask(self.correlate(self._prefilter(bev_prob), torch.cat([a, b], 1)))
+        b = (torch.log1p(-qc) - torch.log1p(-pi)).sum(2, keepdim=True)
+        # Per ring, BEV channels p_road, p_building, footprint against A_road, A_building, Σ B: the
+        # footprint multiplies p in the resampling (zero padding), so one grid_sample gives p * fp and fp.
+        return self.mask(self.correlate(self._prefilter(bev_prob), torch.cat([a, b], 2).flatten(1, 2)))
 
     @torch.no_grad()
     def search(
@@ -233,7 +293,7 @@ class TemplateMatcher(PoseVolume):
         self.check_batch(batch)
         bev_prob, bev_logits = self.bev_probabilities(batch)
         pose, best, margin = self.search(bev_prob, batch["map"])
-        q = self.map_probabilities(batch["map"][:, :2])
+        q = self.map_probabilities(batch["map"][:, :2])[:, 0]
         rel = SE2(pose.double())
         h = relative_pose_to_homography(rel, self.bev_grid, self.map_grid).float()
         corners = homography_to_corners(h, self.bev_grid.corners_px(device=h.device))
@@ -258,14 +318,31 @@ def margin_confidence(margin: torch.Tensor) -> torch.Tensor:
     return torch.where(torch.isinf(margin), torch.ones_like(margin), margin / (margin + 100.0))
 
 
-def _class_model(section: DictConfig | None, default: ClassModel) -> ClassModel:
+def _class_model(section: DictConfig | None, default: ClassModel) -> ClassModel | tuple[ClassModel, ...]:
+    """A class model, or one per range ring where ``probs`` holds a row per ring (``marginal`` a list)."""
     if section is None:
         return default
-    return ClassModel(
-        bands_m=tuple(float(v) for v in section.get("bands_m", default.bands_m)),
-        probs=tuple(float(v) for v in section.get("probs", default.probs)),
-        marginal=float(section.get("marginal", default.marginal)),
-    )
+    bands = tuple(float(v) for v in section.get("bands_m", default.bands_m))
+    probs, marginal = section.get("probs", default.probs), section.get("marginal", default.marginal)
+    if len(probs) and isinstance(probs[0], Iterable):
+        if not isinstance(marginal, Iterable) or len(marginal) != len(probs):
+            raise InputError("template class model: per-ring probs need one marginal per ring")
+        return tuple(
+            ClassModel(bands, tuple(float(v) for v in row), float(m))
+            for row, m in zip(probs, marginal, strict=True)
+        )
+    return ClassModel(bands, tuple(float(v) for v in probs), float(marginal))
+
+
+def class_models_config(models: tuple[ClassModel, ...]) -> dict:
+    """The config section of per-ring class models (one model: its plain ``as_config``)."""
+    if len(models) == 1:
+        return models[0].as_config()
+    return {
+        "bands_m": list(models[0].bands_m),
+        "probs": [list(m.probs) for m in models],
+        "marginal": [m.marginal for m in models],
+    }
 
 
 def _load_bev(path: str, bev_grid: GridSpec, image_size: tuple[int, ...]) -> nn.Module:
@@ -344,6 +421,7 @@ def build_template(
         float(noise_deg),
         road=_class_model(t.get("road"), DEFAULT_ROAD),
         building=_class_model(t.get("building"), DEFAULT_BUILDING),
+        rings_m=tuple(float(v) for v in (t.get("rings_m") or ())),
         yaw_step_deg=float(t.get("yaw_step_deg", 1.0)),
         yaw_margin_deg=float(t.get("yaw_margin_deg", 3.0)),
         translation_margin_m=float(t.get("translation_margin_m", 3.0)),

@@ -35,8 +35,9 @@ from pathlib import Path
 import numpy as np
 import shapely
 
+from holo.data.dataset import image_hw
 from holo.data.frames import CameraFrame, Frame, LocationMaps
-from holo.data.nuscenes import OSM_SUFFIXES, quaternion_matrix
+from holo.data.nuscenes import OSM_SUFFIXES, quaternion_matrix, quaternion_yaw
 from holo.errors import InputError
 from holo.osm.align import AV2_ORIGINS
 
@@ -147,9 +148,8 @@ class _Poses:
         if len(self.t) == 0:
             raise InputError(f"{path} has no poses")
         q = np.stack([t[k] for k in ("qw", "qx", "qy", "qz")], -1)[order]
-        r = np.stack([quaternion_matrix(v) for v in q])
         self.xy = np.stack([t["tx_m"], t["ty_m"]], -1)[order].astype(np.float64)
-        self.yaw = np.unwrap(np.arctan2(r[:, 1, 0], r[:, 0, 0]))
+        self.yaw = np.unwrap(quaternion_yaw(q))
         self.path = path
 
     def covers(self, ts: int) -> bool:
@@ -206,16 +206,6 @@ def drivable_areas(path: Path) -> list[shapely.Polygon]:
         geom = shapely.make_valid(shapely.Polygon(xy))
         polys.extend(g for g in shapely.get_parts(geom) if isinstance(g, shapely.Polygon) and g.area > 0)
     return polys
-
-
-def _image_size(path: Path) -> tuple[int, int]:
-    from PIL import Image
-
-    try:
-        with Image.open(path) as im:
-            return im.width, im.height
-    except (OSError, ValueError) as exc:
-        raise InputError(f"cannot read image {path} (missing or corrupt): {exc}") from exc
 
 
 class AV2Adapter:
@@ -328,7 +318,7 @@ class AV2Adapter:
         intrinsics = {}
         for cam, (k, _, _, (w0, h0)) in calib.items():
             # K refers to the released image size; a dataset with resized images keeps its calibration.
-            w, h = _image_size(log_dir / "sensors" / "cameras" / cam / f"{stamps[cam][0]}.jpg")
+            h, w = image_hw(log_dir / "sensors" / "cameras" / cam / f"{stamps[cam][0]}.jpg")
             if (w, h) != (w0, h0):
                 sx, sy = w / w0, h / h0
                 k = k.copy()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import logging
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -70,29 +71,34 @@ def _truncated(data: bytes) -> bool:
     return False
 
 
-def load_image(path, target_scale: float, size: tuple[int, int] | None = None) -> tuple[np.ndarray, float]:
-    """Decode a whole image as RGB, at half resolution when the network needs less than half.
-
-    ``size`` (H, W) is the size the file header announced. Returns the image and the factor from
-    original to decoded pixels; a missing, truncated or undecodable file raises ``InputError``.
-    """
-    reduced = target_scale <= 0.5
+def read_image(path) -> tuple[bytes, tuple[int, int]]:
+    """The bytes of an image file and its (H, W) from their header; a missing, truncated or
+    unreadable file raises ``InputError``. The file is read once."""
     try:
         data = Path(path).read_bytes()
     except OSError as exc:
         raise InputError(f"cannot read image {path}: {exc.strerror or exc}") from exc
     if _truncated(data):
         raise InputError(f"image {path} is truncated (no end-of-image marker)")
+    return data, image_hw(io.BytesIO(data), name=path)
+
+
+def decode_image(data: bytes, path, target_scale: float, size: tuple[int, int]) -> tuple[np.ndarray, float]:
+    """Decode an image's bytes as RGB, at half resolution when the network needs less than half.
+
+    ``size`` (H, W) is the size the header announced (``read_image``). Returns the image and the factor
+    from original to decoded pixels; an undecodable file (``path`` names it) raises ``InputError``.
+    """
+    reduced = target_scale <= 0.5
     buf = np.frombuffer(data, np.uint8)
     img = cv2.imdecode(buf, cv2.IMREAD_REDUCED_COLOR_2 if reduced else cv2.IMREAD_COLOR) if len(buf) else None
     if img is None:
         raise InputError(f"cannot decode image {path} (corrupt or not an image)")
-    if size is not None:
-        want = (-(-size[0] // 2), -(-size[1] // 2)) if reduced else tuple(size)
-        if img.shape[:2] != want:
-            raise InputError(
-                f"image {path} decodes to {img.shape[1]}x{img.shape[0]} px, its header says {size[1]}x{size[0]}"
-            )
+    want = (-(-size[0] // 2), -(-size[1] // 2)) if reduced else tuple(size)
+    if img.shape[:2] != want:
+        raise InputError(
+            f"image {path} decodes to {img.shape[1]}x{img.shape[0]} px, its header says {size[1]}x{size[0]}"
+        )
     return cv2.cvtColor(img, cv2.COLOR_BGR2RGB), (0.5 if reduced else 1.0)
 
 
@@ -155,9 +161,9 @@ class LocalizationDataset(Dataset):
         images, post_rots, post_trans = [], [], []
         for cam in cams:
             check_camera(cam.intrinsics, cam.sensor2ego_rot, cam.sensor2ego_trans, f"camera {cam.name}")
-            h, w = _image_hw(cam.image_path)
+            data, (h, w) = read_image(cam.image_path)
             affine = sample_transform((h, w), out_hw, self.cfg.augment, aug_rng)
-            img, factor = load_image(cam.image_path, float(np.abs(affine[:, :2]).max()), (h, w))
+            img, factor = decode_image(data, cam.image_path, float(np.abs(affine[:, :2]).max()), (h, w))
             images.append(to_network_image(img, affine, out_hw, factor))
             r, t = post_transform(affine)
             post_rots.append(r)
@@ -201,13 +207,14 @@ class LocalizationDataset(Dataset):
         }
 
 
-def _image_hw(path) -> tuple[int, int]:
-    """Image size from the file header, without decoding it."""
+def image_hw(source, name=None) -> tuple[int, int]:
+    """(H, W) of an image file (a path or a binary file object) from its header, without decoding it;
+    ``name`` names it in the error (default: ``source``)."""
     try:
-        with Image.open(path) as im:
+        with Image.open(source) as im:
             return im.height, im.width
     except (OSError, ValueError) as exc:
-        raise InputError(f"cannot read image {path} (missing or corrupt): {exc}") from exc
+        raise InputError(f"cannot read image {name or source} (missing or corrupt): {exc}") from exc
 
 
 def collate(batch: list[dict]) -> dict:

@@ -9,7 +9,6 @@ its own split file, SD map and origin in ``DATAROOT/holo/``.
 from __future__ import annotations
 
 import json
-import math
 from functools import cached_property
 from pathlib import Path
 
@@ -29,15 +28,17 @@ SDMAP_DRIFT = ("corrected", "uncorrected")
 
 
 def quaternion_matrix(q_wxyz) -> np.ndarray:
-    """3x3 rotation of a [w, x, y, z] quaternion (nuScenes' order; normalised first, as the devkit does)."""
-    w, x, y, z = (float(v) for v in q_wxyz)
-    return Rotation.from_quat([x, y, z, w]).as_matrix()
+    """3x3 rotation of a [w, x, y, z] quaternion, or [N, 3, 3] of [N, 4] (nuScenes' order; normalised
+    first, as the devkit does)."""
+    q = np.asarray(q_wxyz, dtype=np.float64)
+    return Rotation.from_quat(q[..., [1, 2, 3, 0]]).as_matrix()
 
 
-def quaternion_yaw(q_wxyz) -> float:
-    """Yaw of a [w, x, y, z] rotation: the heading of its x axis, CCW from east."""
+def quaternion_yaw(q_wxyz):
+    """Yaw of a [w, x, y, z] rotation (float), or of [N, 4] ([N]): the heading of its x axis, CCW from east."""
     r = quaternion_matrix(q_wxyz)
-    return math.atan2(r[1, 0], r[0, 0])
+    yaw = np.arctan2(r[..., 1, 0], r[..., 0, 0])
+    return float(yaw) if yaw.ndim == 0 else yaw
 
 
 def require_devkit() -> None:

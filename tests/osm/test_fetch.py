@@ -163,3 +163,41 @@ def test_known_areas_hold_the_nuscenes_maps():
         known_area("boston")
     with pytest.raises(InputError, match="S < N"):
         BBox.parse("60.2,24.9,60.1,25.0")
+
+
+def test_an_argoverse_city_area_comes_from_its_logs(av2_root, overpass, tmp_path, capsys):
+    """--location PIT --av2-root DIR: the box holds every ego pose of the root's Pittsburgh logs, 200 m out."""
+    import numpy as np
+
+    from holo.data.av2 import POSES_FILE, AV2Adapter, read_table
+    from holo.osm.align import resolve_origin
+
+    adapter = AV2Adapter(av2_root)
+    box = adapter.city_area("PIT")
+    xy = np.concatenate(
+        [
+            np.stack([(t := read_table(p / POSES_FILE, ("tx_m", "ty_m")))["tx_m"], t["ty_m"]], -1)
+            for p in adapter.split_logs("all")
+        ]
+    )
+    lon, lat = resolve_origin("PIT").unproject(xy).T
+    assert (
+        (box.south < lat).all()
+        and (lat < box.north).all()
+        and (box.west < lon).all()
+        and (lon < box.east).all()
+    )
+    metres_per_deg = 6_378_137.0 * np.pi / 180
+    assert (box.north - lat.max()) * metres_per_deg == pytest.approx(200.0, abs=5.0)
+    assert (lat.min() - box.south) * metres_per_deg == pytest.approx(200.0, abs=5.0)
+    with pytest.raises(InputError, match="has no logs in 'MIA'"):
+        adapter.city_area("MIA")
+
+    out = tmp_path / "pit.osm"
+    args = ["osm", "fetch", "--location", "pit", "--out", str(out), "--url", overpass.url]
+    assert main([*args, "--av2-root", str(av2_root)]) == 0
+    assert f"{box.south:.5f},{box.west:.5f}" in capsys.readouterr().out and out.stat().st_size > 1_000_000
+    query = overpass.queries[-1]
+    assert f"({box.south:.7f},{box.west:.7f},{box.north:.7f},{box.east:.7f})" in query
+    assert main(args) == 1
+    assert "pass --av2-root DIR" in capsys.readouterr().err

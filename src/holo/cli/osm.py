@@ -185,8 +185,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     fetch = sub.add_parser("fetch", help="download roads and buildings of an area from the Overpass API")
     where = fetch.add_mutually_exclusive_group(required=True)
-    where.add_argument("--location", help="a nuScenes map: boston-seaport, singapore-onenorth, ...")
+    where.add_argument(
+        "--location",
+        help="a nuScenes map (boston-seaport, singapore-onenorth, ...) or an Argoverse 2 city (ATX, DTW, MIA, "
+        "PAO, PIT, WDC; needs --av2-root)",
+    )
     where.add_argument("--bbox", metavar="S,W,N,E", help="bounding box in degrees")
+    fetch.add_argument(
+        "--av2-root",
+        help="Argoverse 2 dataroot whose logs in the --location city set the area (their poses + 200 m)",
+    )
     fetch.add_argument("--out", required=True, help="output .osm (XML) file, written atomically")
     fetch.add_argument("--url", default=None, help="Overpass interpreter URL (default: overpass-api.de)")
     fetch.add_argument(
@@ -202,12 +210,33 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     fetch.set_defaults(func=_fetch)
 
 
+def _fetch_area(args: argparse.Namespace, known_area, bbox_type):
+    from holo.osm.align import AV2_ORIGINS
+
+    if args.bbox:
+        if args.av2_root:
+            raise InputError("--av2-root goes with --location CITY, not with --bbox")
+        return bbox_type.parse(args.bbox)
+    city = args.location.strip().upper()
+    if city in AV2_ORIGINS:
+        if not args.av2_root:
+            raise InputError(
+                f"--location {args.location}: an Argoverse 2 city's area is read from the logs, pass --av2-root DIR"
+            )
+        from holo.data.av2 import AV2Adapter
+
+        return AV2Adapter(args.av2_root).city_area(city)
+    if args.av2_root:
+        raise InputError(f"--av2-root needs an Argoverse 2 city as --location ({', '.join(AV2_ORIGINS)})")
+    return known_area(args.location)
+
+
 def _fetch(args: argparse.Namespace) -> int:
     from holo.osm.fetch import OVERPASS_URL, BBox, fetch_osm, known_area
 
     if args.retries < 0 or not args.timeout > 0 or not args.max_mb > 0:
         raise InputError("--retries must be >= 0, --timeout and --max-mb positive")
-    bbox = known_area(args.location) if args.location else BBox.parse(args.bbox)
+    bbox = _fetch_area(args, known_area, BBox)
     out = fetch_osm(
         bbox,
         args.out,

@@ -39,7 +39,8 @@ from holo.data.dataset import image_hw
 from holo.data.frames import CameraFrame, Frame, LocationMaps
 from holo.data.nuscenes import OSM_SUFFIXES, quaternion_matrix, quaternion_yaw
 from holo.errors import InputError
-from holo.osm.align import AV2_ORIGINS
+from holo.osm.align import AV2_ORIGINS, resolve_origin
+from holo.osm.fetch import AREA_MARGIN_M, BBox
 
 log = logging.getLogger(__name__)
 
@@ -262,6 +263,26 @@ class AV2Adapter:
     @cached_property
     def _cities(self) -> dict[Path, str]:
         return {p: log_city(p) for p in self.split_logs("all")}
+
+    def city_area(self, city: str, margin_m: float = AREA_MARGIN_M) -> BBox:
+        """The WGS84 box around every ego pose of this root's logs in ``city`` plus ``margin_m`` (a tile
+        at the edge reaches ~90 m beyond the car): the area whose OSM a localization there needs."""
+        logs = [p for p, c in self._cities.items() if c == city]
+        if not logs:
+            found = sorted(set(self._cities.values()))
+            raise InputError(
+                f"{self.dataroot} has no logs in {city!r} (cities found: {', '.join(found) or 'none'})"
+            )
+        xy = np.concatenate(
+            [
+                np.stack([(t := read_table(p / POSES_FILE, ("tx_m", "ty_m")))["tx_m"], t["ty_m"]], -1)
+                for p in logs
+            ]
+        )
+        lo, hi = xy.min(0) - margin_m, xy.max(0) + margin_m
+        corners = np.array([[lo[0], lo[1]], [lo[0], hi[1]], [hi[0], lo[1]], [hi[0], hi[1]]])
+        lon, lat = resolve_origin(city).unproject(corners).T
+        return BBox(float(lat.min()), float(lon.min()), float(lat.max()), float(lon.max()))
 
     def frames(self, split: str) -> list[Frame]:
         out: list[Frame] = []

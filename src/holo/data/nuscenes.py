@@ -8,7 +8,6 @@ its own split file, SD map and origin in ``DATAROOT/holo/``.
 
 from __future__ import annotations
 
-import json
 from functools import cached_property
 from pathlib import Path
 
@@ -16,6 +15,7 @@ import numpy as np
 import shapely
 from scipy.spatial.transform import Rotation
 
+from holo.data import synth_layout
 from holo.data.frames import CameraFrame, Frame, LocationMaps
 from holo.errors import InputError
 
@@ -88,8 +88,7 @@ class NuScenesAdapter:
                 f"{self.dataroot}: no nuScenes tables for version '{self.version}' "
                 f"(expected {self.dataroot / self.version}/)"
             )
-        meta = self.dataroot / "holo" / "meta.json"
-        self.holo_meta = json.loads(meta.read_text()) if meta.is_file() else None
+        self.holo_meta = synth_layout.read_meta(self.dataroot)
         require_devkit()
 
     @cached_property
@@ -110,7 +109,7 @@ class NuScenesAdapter:
         if split == "all":
             return [scene["name"] for scene in self.nusc.scene]
         if self.is_synthetic:
-            splits = json.loads((self.dataroot / "holo" / "splits.json").read_text())
+            splits = synth_layout.read_splits(self.dataroot)
         else:
             from nuscenes.utils.splits import create_splits_scenes
 
@@ -170,7 +169,7 @@ class NuScenesAdapter:
         if self.is_synthetic:
             locs = self.holo_meta.get("locations", {})
             if location not in locs:
-                raise InputError(f"{self.dataroot}/holo/meta.json has no location '{location}'")
+                raise InputError(f"{self.dataroot / synth_layout.META} has no location '{location}'")
             entry = locs[location]
             lat, lon = entry["origin"][:2]
             offset = (0.0, 0.0)

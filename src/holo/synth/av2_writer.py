@@ -29,6 +29,7 @@ import numpy as np
 import shapely
 from tqdm import tqdm
 
+from holo.data import synth_layout
 from holo.data.av2 import EXTRINSICS_FILE, INTRINSICS_FILE, POSES_FILE, require_pyarrow
 from holo.errors import InputError
 from holo.osm.align import AV2_ORIGINS, resolve_origin
@@ -215,9 +216,10 @@ def write_av2(
             world, resolve_origin(city), stage / "osm" / f"{city}.osm", cfg.error_model, _rng(cfg.seed, 3)
         )
         write_json(
-            stage / "holo" / "meta.json",
+            stage / synth_layout.META,
             {
-                "generator": "holo.synth",
+                "generator": synth_layout.GENERATOR,
+                "layout_version": synth_layout.LAYOUT_VERSION,
                 "layout": "av2",
                 "seed": cfg.seed,
                 "settings": asdict(cfg),

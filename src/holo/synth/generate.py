@@ -12,6 +12,7 @@ import numpy as np
 import shapely
 from tqdm import tqdm
 
+from holo.data import synth_layout
 from holo.errors import InputError
 from holo.synth.annotate import CAR_SIZE, car_visibility, visibility_level
 from holo.synth.lighting import CONDITIONS, sample_lighting
@@ -33,15 +34,12 @@ from holo.synth.world import CLASSES, World, car_footprints
 if TYPE_CHECKING:
     from holo.synth.av2_writer import AV2Layout
 
-GENERATOR = "holo.synth"
 #: Distance (m) from the rear axle (ego origin) forward to the centre of the ego's body.
 EGO_CENTRE_AHEAD_M = 1.3
 #: Rendered image sizes accepted (width x height): below, a camera sees too little to localize with; above,
 #: one frame of six cameras takes hundreds of MiB.
 MIN_IMAGE_SIZE = (64, 36)
 MAX_IMAGE_SIDE = 4096
-#: Format of this dataset layout, recorded in meta.json.
-LAYOUT_VERSION = 1
 
 
 @dataclass(frozen=True)
@@ -331,7 +329,7 @@ def generate(
                     prev[cam.channel] = sd
                     if not real:
                         png = _encode(".png", frame.semantic[c], [])
-                        write_bytes(stage / "holo" / "semantic" / cam.channel / f"{sd['token']}.png", png)
+                        write_bytes(stage / synth_layout.semantic_path(cam.channel, sd["token"]), png)
                 bar.update()
         bar.close()
         tables.write(stage / cfg.version)
@@ -349,22 +347,22 @@ def generate(
             sd_path = stage / "osm" / f"{location}.osm"
             write_sdmap(world, resolve_origin(real), sd_path, cfg.error_model, _scene_rng(cfg.seed, 3))
         else:
-            sd_rel = f"holo/sdmap/{location}.osm"
+            sd_rel = synth_layout.sdmap_path(location)
             errors = write_sdmap(world, origin, stage / sd_rel, cfg.error_model, _scene_rng(cfg.seed, 3))
             # The true world's roads and buildings, error-free: the oracle BEV and true-world building
             # targets come from it (the SD map above is what a localizer is given).
-            truth_rel = f"holo/truth/{location}.osm"
+            truth_rel = synth_layout.truth_path(location)
             write_sdmap(world, origin, stage / truth_rel, TRUE_WORLD, _scene_rng(cfg.seed, 4))
             write_json(
-                stage / "holo" / "splits.json",
+                stage / synth_layout.SPLITS,
                 {"train": names[: len(names) - n_val], "val": names[len(names) - n_val :]},
             )
             cfg_json = asdict(cfg)
             write_json(
-                stage / "holo" / "meta.json",
+                stage / synth_layout.META,
                 {
-                    "generator": GENERATOR,
-                    "layout_version": LAYOUT_VERSION,
+                    "generator": synth_layout.GENERATOR,
+                    "layout_version": synth_layout.LAYOUT_VERSION,
                     "version": cfg.version,
                     "seed": cfg.seed,
                     "settings": cfg_json,
@@ -372,8 +370,8 @@ def generate(
                     "locations": {
                         location: {
                             "origin": [origin[0], origin[1]],
-                            "sdmap": sd_rel,
-                            "truth": truth_rel,
+                            "sdmap": sd_rel.as_posix(),
+                            "truth": truth_rel.as_posix(),
                             "error_model": errors,
                             "world": world_info or {},
                         }

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import shapely
 
+from holo.data import synth_layout
 from holo.errors import InputError
 from holo.files import atomic_path
 from holo.synth.render import fill_geometry
@@ -70,7 +71,7 @@ def write_bytes(path: Path, data: bytes) -> None:
 
 
 #: A folder holding this file was written by holo (``--overwrite`` replaces nothing else).
-DATASET_MARKER = Path("holo") / "meta.json"
+DATASET_MARKER = synth_layout.META
 
 
 def _pid_alive(pid: int) -> bool:

@@ -6,7 +6,7 @@ import pytest
 from holo.cli.main import main
 from holo.errors import InputError
 from holo.train.report import benchmark_report, training_summary
-from holo.viz.training import convergence_figure, final_iteration, read_training_log, smooth
+from holo.viz.training import bev_figure, convergence_figure, final_iteration, read_training_log, smooth
 
 
 def write_log(run, version: int, rows: list[dict]) -> None:
@@ -108,3 +108,18 @@ def test_report_tables_every_run_and_draws_the_chosen_ones(tmp_path, capsys):
         benchmark_report({"Homography": tmp_path / "homo"}, tmp_path / "out", compare=[("Homography", "X")])
     with pytest.raises(InputError, match="not reported"):
         benchmark_report({"Homography": tmp_path / "homo"}, tmp_path / "out", curves=["Pose"])
+
+
+def test_bev_figure_draws_a_bev_stage_after_the_run_it_started_from(tmp_path):
+    rows = [{"step": s, "epoch": 0, "train/bce_bev": 0.5 - s / 1000} for s in range(0, 50, 10)]
+    write_log(
+        tmp_path / "bev",
+        0,
+        [*rows, {"step": 40, "epoch": 0, "val/iou_bev_road": 60.0, "val/iou_bev_building": 70.0}],
+    )
+    fake_run(tmp_path / "pose", 6, 1.0)
+    logs = {"bev": (read_training_log(tmp_path / "bev"), 40)}
+    out = bev_figure(logs, tmp_path / "bev.png", title="t")
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with pytest.raises(InputError, match="no 'train/bce_bev'"):
+        bev_figure({**logs, "pose": (read_training_log(tmp_path / "pose"), 0)}, tmp_path / "x.png")

@@ -94,6 +94,43 @@ def convergence_figure(
     return save_figure(fig, path)
 
 
+def bev_figure(
+    runs: dict[str, tuple[dict[str, Curve], int]],
+    path: str | Path,
+    window: int = 10,
+    title: str | None = None,
+) -> Path:
+    """BEV segmentation over training: the training BEV BCE and the validation road / building IoU.
+
+    ``runs`` maps a label to (``read_training_log`` output, step offset): a run fine-tuned from another
+    is drawn after it with the offset of the steps it started from.
+    """
+    fig, (ax_loss, ax_iou) = plt.subplots(1, 2, figsize=(10, 3.6))
+    for k, (label, (curves, offset)) in enumerate(runs.items()):
+        if "train/bce_bev" not in curves:
+            raise InputError(f"run '{label}': its training log has no 'train/bce_bev'")
+        color = f"C{k}"
+        steps, vals = curves["train/bce_bev"]
+        ax_loss.plot(steps + offset, vals, color=color, alpha=0.2, lw=0.8)
+        ax_loss.plot(steps + offset, smooth(vals, window), color=color, lw=1.8, label=label)
+        for name, style in (("val/iou_bev_road", "o-"), ("val/iou_bev_building", "s--")):
+            if name in curves:
+                steps, vals = curves[name]
+                ax_iou.plot(
+                    steps + offset, vals, style, color=color, label=f"{label}: {name.rsplit('_', 1)[1]}"
+                )
+    ax_loss.set_ylabel("training BEV BCE")
+    ax_iou.set_ylabel("validation BEV IoU (%)")
+    for ax in (ax_loss, ax_iou):
+        ax.set_xlabel("step")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
 def mean_over_last(curve: Curve, fraction: float = 0.1) -> float:
     """Mean of the last ``fraction`` of a curve's logged values (a training-error summary)."""
     vals = curve[1]

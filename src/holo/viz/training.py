@@ -105,7 +105,7 @@ def bev_figure(
     ``runs`` maps a label to (``read_training_log`` output, step offset): a run fine-tuned from another
     is drawn after it with the offset of the steps it started from.
     """
-    fig, (ax_loss, ax_iou) = plt.subplots(1, 2, figsize=(10, 3.6))
+    fig, (ax_loss, ax_iou) = plt.subplots(1, 2, figsize=(10, 4.4))
     for k, (label, (curves, offset)) in enumerate(runs.items()):
         if "train/bce_bev" not in curves:
             raise InputError(f"run '{label}': its training log has no 'train/bce_bev'")
@@ -124,7 +124,8 @@ def bev_figure(
     for ax in (ax_loss, ax_iou):
         ax.set_xlabel("step")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+    ax_loss.legend(fontsize=8)
+    ax_iou.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.18), ncol=2)
     if title:
         fig.suptitle(title)
     fig.tight_layout()

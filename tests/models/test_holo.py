@@ -25,9 +25,18 @@ NON_SQUARE = {
 }
 
 
+def n_outputs(cfg) -> int:
+    """Estimates a forward pass returns: every iteration, or after a coarse stage its refinements (0:
+    the search's estimate alone)."""
+    coarse = cfg.model.get("coarse") or {}
+    if coarse.get("enabled") and coarse.get("refine_iterations") is not None:
+        return max(int(coarse.refine_iterations), 1)
+    return int(cfg.model.estimator.iterations)
+
+
 def check_outputs(cfg, out, b: int) -> None:
     bev, map_grid = grids(cfg)
-    n = int(cfg.model.estimator.iterations)
+    n = n_outputs(cfg)
     for key, shape in (
         ("pose_tile", (b, 3)),
         ("homography", (b, 3, 3)),
@@ -49,7 +58,7 @@ def test_every_config_builds_and_follows_the_output_contract(name):
         out = model(batch)
     check_outputs(cfg, out, 1)
     total, terms = build_loss(cfg)(out, batch)
-    assert torch.isfinite(total) and f"pos_err_m/{cfg.model.estimator.iterations - 1}" in terms
+    assert torch.isfinite(total) and f"pos_err_m/{n_outputs(cfg) - 1}" in terms
 
 
 def test_paper_config_has_the_paper_sizes():

@@ -184,7 +184,7 @@ class _Scene:
 
 
 @dataclass
-class Frame:
+class RenderedFrame:
     """One sample rendered by every camera: RGB [C, H, W, 3] uint8, classes [C, H, W] uint8 and car ids.
 
     ``car`` [C, H, W] int32 is -1 off cars, k for parked car k and ``n_parked + j`` for moving car j.
@@ -254,7 +254,7 @@ class Renderer:
         light: Lighting,
         ground: GroundRaster,
         rng: np.random.Generator,
-    ) -> Frame:
+    ) -> RenderedFrame:
         """Render at ego ``pose`` (x, y, yaw) with moving cars ``traffic`` [K, 3] (world) painted by index."""
         f32 = np.float32
         c, s = np.cos(pose[2]), np.sin(pose[2])
@@ -411,7 +411,7 @@ class Renderer:
 
     def _develop(
         self, colour: np.ndarray, sem: np.ndarray, car: np.ndarray, light: Lighting, rng: np.random.Generator
-    ) -> Frame:
+    ) -> RenderedFrame:
         """Tone-map, add rain streaks and sensor noise, and split the rays back into camera images."""
         cam = self.cameras[0]
         shape = (len(self.cameras), cam.height, cam.width)
@@ -433,4 +433,4 @@ class Renderer:
         )
         img = img * 255.0 + noise * np.float32(light.noise_sigma)
         rgb = np.clip(img, 0, 255).astype(np.uint8)
-        return Frame(rgb, sem.reshape(shape), car.reshape(shape))
+        return RenderedFrame(rgb, sem.reshape(shape), car.reshape(shape))

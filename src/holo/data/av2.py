@@ -273,12 +273,7 @@ class AV2Adapter:
             raise InputError(
                 f"{self.dataroot} has no logs in {city!r} (cities found: {', '.join(found) or 'none'})"
             )
-        xy = np.concatenate(
-            [
-                np.stack([(t := read_table(p / POSES_FILE, ("tx_m", "ty_m")))["tx_m"], t["ty_m"]], -1)
-                for p in logs
-            ]
-        )
+        xy = np.concatenate([_Poses(p / POSES_FILE).xy for p in logs])
         lo, hi = xy.min(0) - margin_m, xy.max(0) + margin_m
         corners = np.array([[lo[0], lo[1]], [lo[0], hi[1]], [hi[0], lo[1]], [hi[0], hi[1]]])
         lon, lat = resolve_origin(city).unproject(corners).T

@@ -1,31 +1,71 @@
+import numpy as np
 import pytest
+import torch
 
 from holo.cli.main import main
 from holo.errors import InputError
-from holo.export import export_estimator, onnx_parity
+from holo.export import export_model, onnx_parity
+from holo.models import build_model
 from holo.train.evaluate import load_checkpoint
 
 pytest.importorskip("onnxruntime")
 
 
 def test_export_cli_and_parity(oracle_checkpoint, tmp_path, capsys):
-    ckpt, _ = oracle_checkpoint
-    out = tmp_path / "est.onnx"
+    ckpt, cfg = oracle_checkpoint
+    out = tmp_path / "oracle.onnx"
     assert main(["export", "--checkpoint", str(ckpt), "--onnx", str(out)]) == 0
     assert out.stat().st_size > 10_000
-    assert "max |diff|" in capsys.readouterr().out
+    assert "whole network" in capsys.readouterr().out
     module, _ = load_checkpoint(ckpt)
-    diff = onnx_parity(module.model, out, batch=3)  # another batch size than exported: dynamic axis
-    # Max difference in corner output between onnxruntime and PyTorch, in map pixels.
-    assert diff["corners_px"] < 1e-3
-    assert diff["pose"] < 1e-4
+    diff = onnx_parity(module.model, cfg, out, batch=3)  # another batch size than exported: dynamic axis
+    assert diff["position_m"] < 1e-3 and diff["yaw_deg"] < 1e-3 and diff["corners_px"] < 1e-2
 
 
-def test_export_refuses_bad_suffix(oracle_checkpoint, tmp_path):
-    ckpt, _ = oracle_checkpoint
+@pytest.mark.parametrize("search", [False, True], ids=["holo", "search"])
+def test_camera_model_runs_in_onnxruntime_as_a_localizer(camera_checkpoint, synth_root, tmp_path, search):
+    """The whole camera network (HOLO), or its BEV network with the exhaustive search after it (the
+    shipped kind), through ``Localizer.from_onnx``: the same world poses as the torch Localizer."""
+    from holo import Localizer
+    from holo.data.datamodule import build_dataset
+    from holo.export import graph_kind
+    from holo.inference.checkpoint import checkpoint_config
+    from holo.osm import read_osm, resolve_origin
+    from test_api import _inputs
+
+    ckpt, cfg = camera_checkpoint
+    cfg = checkpoint_config(ckpt)
+    if search:
+        cfg.model.coarse.enabled, cfg.model.coarse.refine_iterations = True, 0
+    torch.manual_seed(0)
+    model = build_model(cfg).eval()
+    path = export_model(model, cfg, tmp_path / "camera.onnx")
+    assert graph_kind(model) == ("bev" if search else "poses")
+    torch_loc, onnx_loc = Localizer(model, cfg), Localizer.from_onnx(path)
+    ds = build_dataset(cfg, "val", train=False)
+    imgs, k, r, t = _inputs(ds, 0)
+    lm = ds.adapter.location_maps(ds.frames[0].location, with_hd=False)
+    sd = read_osm(lm.osm_path, resolve_origin(lm.origin, lm.offset_m), progress=False)
+    prior = ds[0]["pose_prior"].numpy()
+    a = torch_loc.localize(imgs, k, r, t, prior, sd)
+    b = onnx_loc.localize(imgs, k, r, t, prior, sd)
+    assert np.abs(a.pose[:, :2] - b.pose[:, :2]).max() < 1e-3
+    assert np.degrees(np.abs(a.pose[:, 2] - b.pose[:, 2])).max() < 1e-3
+    assert a.per_iteration.shape == b.per_iteration.shape
+
+
+def test_export_refuses_bad_input(oracle_checkpoint, tmp_path):
+    ckpt, cfg = oracle_checkpoint
     module, _ = load_checkpoint(ckpt)
     with pytest.raises(InputError, match=r"\.onnx"):
-        export_estimator(module.model, tmp_path / "x.txt")
+        export_model(module.model, cfg, tmp_path / "x.txt")
+    from holo.inference.onnx import OnnxModel
+
+    with pytest.raises(InputError, match="does not exist"):
+        OnnxModel(tmp_path / "none.onnx")
+    (tmp_path / "bad.onnx").write_bytes(b"not onnx")
+    with pytest.raises(InputError, match="cannot load ONNX model"):
+        OnnxModel(tmp_path / "bad.onnx")
 
 
 def test_missing_and_foreign_checkpoints(tmp_path):
@@ -45,20 +85,18 @@ def test_checkpoint_from_another_config_names_the_keys(oracle_checkpoint):
 
 
 def test_slim_checkpoint_loads_with_the_same_outputs(oracle_checkpoint, tmp_path):
-    import torch
+    from holo.bench import synthetic_batch
 
-    from holo.export import example_features
-
-    ckpt, _ = oracle_checkpoint
+    ckpt, cfg = oracle_checkpoint
     slim = tmp_path / "slim.ckpt"
     assert main(["export", "--checkpoint", str(ckpt), "--weights", str(slim)]) == 0
     assert slim.stat().st_size < 0.6 * ckpt.stat().st_size
     a, _ = load_checkpoint(ckpt)
     b, _ = load_checkpoint(slim)
-    pb, pm = example_features(a.model)
+    batch = synthetic_batch(cfg, torch.device("cpu"))
     with torch.inference_mode():
-        ca = a.model.estimator(pb, pm)["corners"][-1]
-        cb = b.model.estimator(pb, pm)["corners"][-1]
+        ca = a.model(batch)["corners"][-1]
+        cb = b.model(batch)["corners"][-1]
     assert (ca - cb).abs().max() < 0.5  # float16 weights: corners within half a map pixel
     assert main(["export", "--checkpoint", str(ckpt)]) == 1
 

@@ -9,15 +9,17 @@ from pathlib import Path
 import numpy as np
 import torch
 from omegaconf import DictConfig
+from torch.utils.data import default_collate
 
 from holo.config import grids
-from holo.data.augment import AugmentConfig, post_transform, sample_transform, to_network_image
+from holo.data.batch import camera_inputs
 from holo.data.calibration import check_camera, check_pose
+from holo.data.maps import prior_tile
 from holo.errors import InputError
 from holo.geometry import SE2
 from holo.inference import confidence_from_iterates, load_model, resolve_device
 from holo.osm import OSMMap, read_osm, resolve_origin
-from holo.osm.raster import CityRaster, OutsideMapWarning
+from holo.osm.raster import CityRaster
 
 
 @dataclass
@@ -34,7 +36,8 @@ class LocalizationResult:
 class Localizer:
     """A trained HOLO model with its preprocessing, ready to localize camera rigs on OSM maps."""
 
-    def __init__(self, model: torch.nn.Module, cfg: DictConfig, device: str | torch.device = "cpu") -> None:
+    def __init__(self, model, cfg: DictConfig, device: str | torch.device = "cpu") -> None:
+        """``model``: a torch model (``holo.models.build_model``) or an ``holo.inference.onnx.OnnxModel``."""
         self.cfg, self.device = cfg, resolve_device(device)
         self.model = model.to(self.device).eval()
         self.bev_grid, self.map_grid = grids(cfg)
@@ -46,6 +49,14 @@ class Localizer:
     def from_checkpoint(cls, path: str | Path, device: str | torch.device = "cpu") -> Localizer:
         model, cfg = load_model(path, map_location=str(device))
         return cls(model, cfg, device)
+
+    @classmethod
+    def from_onnx(cls, path: str | Path, threads: int | None = None) -> Localizer:
+        """The model of a ``holo export --onnx`` file (its config is inside), run by onnxruntime."""
+        from holo.inference.onnx import OnnxModel
+
+        model = OnnxModel(path, threads)
+        return cls(model, model.cfg, "cpu")
 
     def map_raster(
         self, osm: str | Path | OSMMap | CityRaster, origin: str | tuple[float, float] | None = None
@@ -102,12 +113,12 @@ class Localizer:
                 f"batch sizes differ: {len(images)} image sets, {b} priors, {len(k)} calibrations"
             )
         raster = self.map_raster(osm, origin)
-        net_imgs, post_r, post_t, tiles = [], [], [], []
+        samples = []
         for i in range(b):
             if len(images[i]) != n:
                 raise InputError(f"expected {n} camera images per rig, got {len(images[i])}")
-            for img in images[i]:
-                img = np.asarray(img)
+            rig = [np.asarray(img) for img in images[i]]
+            for img in rig:
                 if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
                     raise InputError(f"images must be HxWx3 uint8 RGB arrays, got {img.shape} {img.dtype}")
                 if img.shape[0] < self.image_size[0] or img.shape[1] < self.image_size[1]:
@@ -116,30 +127,10 @@ class Localizer:
                         f"{self.image_size[1]}x{self.image_size[0]}: it is upsampled",
                         stacklevel=2,
                     )
-                affine = sample_transform(img.shape[:2], self.image_size, AugmentConfig(), None)
-                net_imgs.append(to_network_image(img, affine, self.image_size))
-                r, t = post_transform(affine)
-                post_r.append(r)
-                post_t.append(t)
-            with warnings.catch_warnings():
-                warnings.simplefilter("error", OutsideMapWarning)
-                try:
-                    tiles.append(raster.tile(*priors[i], self.map_grid))
-                except OutsideMapWarning as exc:
-                    raise InputError(
-                        f"prior {priors[i].round(1).tolist()} lies outside the OSM map {raster.bounds}"
-                    ) from exc
-        f32 = lambda a: torch.as_tensor(np.asarray(a), dtype=torch.float32, device=self.device)  # noqa: E731
-        h, w = self.image_size
-        batch = {
-            "images": f32(net_imgs).reshape(b, n, 3, h, w),
-            "intrinsics": f32(k),
-            "sensor2ego_rot": f32(rot),
-            "sensor2ego_trans": f32(trans),
-            "post_rot": f32(post_r).reshape(b, n, 3, 3),
-            "post_trans": f32(post_t).reshape(b, n, 3),
-            "map": f32(tiles),
-        }
+            sample = camera_inputs(rig, k[i], rot[i], trans[i], self.image_size)
+            tile = prior_tile(raster, priors[i], self.map_grid, f"the OSM map {raster.bounds}")
+            samples.append({**sample, "map": torch.from_numpy(tile.astype(np.float32))})
+        batch = {key: v.to(self.device) for key, v in default_collate(samples).items()}
         with torch.inference_mode():
             out = self.model(batch)
         prior_t = SE2(torch.as_tensor(priors, dtype=torch.float64))

@@ -15,17 +15,20 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 from torch.utils.flop_counter import FlopCounterMode
 
 from holo.config import grids
-from holo.geometry import SE2, relative_pose_to_homography
+from holo.data.batch import camera_inputs
+from holo.geometry import SE2, homography_to_corners, relative_pose_to_homography
 from holo.models import build_model
 
 
-def synthetic_batch(cfg: DictConfig, device: torch.device) -> dict[str, torch.Tensor]:
-    """A batch of one with a ring of cameras looking outwards: costs do not depend on the values."""
+def synthetic_batch(cfg: DictConfig, device: torch.device, batch_size: int = 1) -> dict[str, torch.Tensor]:
+    """A batch (``holo.data.batch``, training targets included) of rigs of cameras looking outwards,
+    built by the same preprocessing as real images: costs do not depend on the values."""
     bev, map_grid = grids(cfg)
     h, w = (int(v) for v in cfg.data.image_size)
     n = int(cfg.data.get("n_cameras", 6))
@@ -36,18 +39,23 @@ def synthetic_batch(cfg: DictConfig, device: torch.device) -> dict[str, torch.Te
     )
     cam_to_ego = torch.tensor([[0.0, 0, 1], [-1, 0, 0], [0, -1, 0]])  # optical axis forward, x right
     k = torch.tensor([[0.5 * w, 0, w / 2], [0, 0.5 * w, h / 2], [0, 0, 1]])
+    rng = np.random.default_rng(0)
+    images = [rng.integers(0, 256, (h, w, 3), dtype=np.uint8) for _ in range(n)]
+    cams = camera_inputs(
+        images, k.expand(n, 3, 3).numpy(), (rz @ cam_to_ego).numpy(), np.tile([1.0, 0.0, 1.5], (n, 1)), (h, w)
+    )
     g = torch.Generator().manual_seed(0)
-    rel = SE2(torch.tensor([[3.0, -2.0, 0.1]], dtype=torch.float64))
+    rel = SE2(torch.tensor([[3.0, -2.0, 0.1]], dtype=torch.float64).expand(batch_size, 3))
+    h_gt = relative_pose_to_homography(rel, bev, map_grid)
+    raster = (torch.rand(batch_size, 2, map_grid.height, map_grid.width, generator=g) > 0.8).float()
     batch = {
-        "images": torch.randn(1, n, 3, h, w, generator=g),
-        "intrinsics": k.expand(1, n, 3, 3).contiguous(),
-        "sensor2ego_rot": (rz @ cam_to_ego)[None],
-        "sensor2ego_trans": torch.tensor([1.0, 0.0, 1.5]).expand(1, n, 3).contiguous(),
-        "post_rot": torch.eye(3).expand(1, n, 3, 3).contiguous(),
-        "post_trans": torch.zeros(1, n, 3),
-        "map": (torch.rand(1, 2, map_grid.height, map_grid.width, generator=g) > 0.8).float(),
-        "bev_target": (torch.rand(1, 2, bev.height, bev.width, generator=g) > 0.8).float(),
-        "H_gt": relative_pose_to_homography(rel, bev, map_grid).float(),
+        **{key: v[None].expand(batch_size, *v.shape).contiguous() for key, v in cams.items()},
+        "map": raster,
+        "map_target": raster.clone(),
+        "bev_target": (torch.rand(batch_size, 2, bev.height, bev.width, generator=g) > 0.8).float(),
+        "pose_gt_tile": rel.data.float(),
+        "H_gt": h_gt.float(),
+        "corners_gt": homography_to_corners(h_gt, bev.corners_px(torch.float64)).float(),
     }
     return {k_: v.to(device) for k_, v in batch.items()}
 

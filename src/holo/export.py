@@ -1,9 +1,13 @@
-"""ONNX export of HOLO's pose estimator (correlation volume + iterations + DLT + pose from H).
+"""ONNX export of a holo model: the whole network, from the batch's inputs to its poses.
 
-The exported graph takes the two feature maps (Phi_bev [B, C, Hb, Wb], Phi_map [B, C, Hm, Wm]) and
-returns the per-iteration corners [B, I, 4, 2] (map-tile pixels, TL, TR, BL, BR) and poses
-[B, I, 3] (tile frame). The camera part is not exported: its view transform inverts the calibration
-matrices with ``linalg.inv``, which ONNX opset 17 lacks.
+Graph inputs are the keys of ``holo.data.batch``: the camera keys and ``map`` (``map`` and ``bev_target``
+for an oracle model). Outputs, for a model that regresses its pose (HOLO, HOLO-CA): ``corners``
+[B, I, 4, 2] (map-tile pixels, TL, TR, BL, BR), ``pose_tile`` [B, I, 3] and ``homography`` [B, I, 3, 3]
+per iteration. A model whose estimate is the exhaustive search's (``model.coarse`` with
+``refine_iterations: 0``, or ``model.name: template`` on a camera BEV) exports its network up to
+``bev_logits`` [B, 2, Hb, Wb]: the search has no weights and runs on FFTs, which ONNX lacks, so
+``holo.inference.onnx.OnnxModel`` runs it in PyTorch on the graph's output. The experiment config is
+stored in the file (metadata ``holo_config``): the file alone is a model.
 """
 
 from __future__ import annotations
@@ -13,71 +17,107 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from omegaconf import DictConfig, OmegaConf
 from torch import nn
 
+from holo.data.batch import CAMERA_KEYS
 from holo.errors import InputError
 from holo.files import atomic_path
 
+#: The ONNX metadata keys holo writes.
+CONFIG_KEY, KIND_KEY = "holo_config", "holo_graph"
 
-class EstimatorGraph(nn.Module):
-    """The estimator with tensor outputs, as exported."""
 
-    def __init__(self, estimator: nn.Module) -> None:
+def graph_kind(model: nn.Module) -> str:
+    """``"poses"``: the graph computes the poses; ``"bev"``: the BEV logits, the search follows."""
+    if hasattr(model, "search"):  # model.name: template
+        if model.bev is None:
+            raise InputError(
+                "an oracle template matcher has no network to export (its input is the BEV masks)"
+            )
+        return "bev"
+    if getattr(model, "coarse", None) is not None and model.coarse_iterations == 0:
+        return "bev"
+    if not hasattr(model, "estimator"):
+        raise InputError(
+            f"ONNX export supports HOLO, HOLO-CA and the template matcher, not {type(model).__name__}"
+        )
+    return "poses"
+
+
+def graph_inputs(model: nn.Module) -> tuple[str, ...]:
+    bev = model.bev
+    if graph_kind(model) == "bev":
+        return CAMERA_KEYS if bev.mode == "camera" else ()
+    return (*CAMERA_KEYS, "map") if bev.mode == "camera" else ("map", "bev_target")
+
+
+class ModelGraph(nn.Module):
+    """The exported computation: positional tensors in ``graph_inputs`` order -> the outputs above."""
+
+    def __init__(self, model: nn.Module) -> None:
         super().__init__()
-        self.estimator = estimator
+        self.model, self.kind, self.keys = model, graph_kind(model), graph_inputs(model)
 
-    def forward(self, phi_bev: torch.Tensor, phi_map: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        out = self.estimator(phi_bev, phi_map)
-        return torch.stack(out["corners"], 1), torch.stack(out["pose_tile"], 1)
-
-
-def example_features(model: nn.Module, batch: int = 1, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
-    """Random feature maps of the sizes the model's estimator expects."""
-    g = torch.Generator().manual_seed(seed)
-    c = next(model.estimator.encoder.parameters()).shape[1]  # input channels of the first conv
-    bev, mp = model.bev_grid, model.map_grid
-    return (
-        torch.randn(batch, c, bev.height, bev.width, generator=g),
-        torch.randn(batch, c, mp.height, mp.width, generator=g),
-    )
+    def forward(self, *tensors: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        batch = dict(zip(self.keys, tensors, strict=True))
+        if self.kind == "bev":
+            return (self.model.bev(batch)[1],)
+        out = self.model(batch)
+        return tuple(torch.stack(out[k], 1) for k in ("corners", "pose_tile", "homography"))
 
 
-def export_estimator(model: nn.Module, path: str | Path, opset: int = 17) -> Path:
-    """Export ``model.estimator`` to ONNX at ``path`` (atomically); returns the path."""
+def output_names(kind: str) -> tuple[str, ...]:
+    return ("bev_logits",) if kind == "bev" else ("corners", "pose_tile", "homography")
+
+
+def export_model(model: nn.Module, cfg: DictConfig, path: str | Path, opset: int = 17) -> Path:
+    """Write ``model`` (eval mode) with its config to the ONNX file ``path``, atomically."""
+    import onnx
+
+    from holo.bench import synthetic_batch
+
     path = Path(path)
     if path.suffix != ".onnx":
         raise InputError(f"ONNX output {path} must end in .onnx")
-    graph = EstimatorGraph(model.estimator).eval()
+    graph = ModelGraph(model.eval()).eval()
+    if not graph.keys:
+        raise InputError("this model has no network between its inputs and the search to export")
+    batch = synthetic_batch(cfg, torch.device("cpu"))
+    names = output_names(graph.kind)
     with atomic_path(path) as tmp, warnings.catch_warnings():
         warnings.simplefilter("ignore")  # tracer warnings about shape checks that are constant here
         torch.onnx.export(
             graph,
-            example_features(model),
+            tuple(batch[k] for k in graph.keys),
             str(tmp),
-            input_names=["phi_bev", "phi_map"],
-            output_names=["corners", "pose_tile"],
+            input_names=list(graph.keys),
+            output_names=list(names),
             opset_version=opset,
             dynamo=False,
-            dynamic_axes={
-                "phi_bev": {0: "batch"},
-                "phi_map": {0: "batch"},
-                "corners": {0: "batch"},
-                "pose_tile": {0: "batch"},
-            },
+            dynamic_axes={k: {0: "batch"} for k in (*graph.keys, *names)},
         )
+        proto = onnx.load(str(tmp))
+        for key, value in ((CONFIG_KEY, OmegaConf.to_yaml(cfg)), (KIND_KEY, graph.kind)):
+            proto.metadata_props.add(key=key, value=value)
+        onnx.save(proto, str(tmp))
     return path
 
 
-def onnx_parity(model: nn.Module, path: str | Path, batch: int = 2) -> dict[str, float]:
-    """Max |onnxruntime - PyTorch| of corners (px) and poses on random features."""
-    import onnxruntime as ort
+def onnx_parity(model: nn.Module, cfg: DictConfig, path: str | Path, batch: int = 2) -> dict[str, float]:
+    """Max |onnxruntime - PyTorch| of the final pose (metres, degrees) and corners (px) on a synthetic
+    batch of another size than the exported one."""
+    from holo.bench import synthetic_batch
+    from holo.geometry import angle_diff
+    from holo.inference.onnx import OnnxModel
 
-    pb, pm = example_features(model, batch, seed=1)
+    b = synthetic_batch(cfg, torch.device("cpu"), batch)
     with torch.inference_mode():
-        corners, poses = EstimatorGraph(model.estimator).eval()(pb, pm)
-    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-    oc, op = sess.run(None, {"phi_bev": pb.numpy(), "phi_map": pm.numpy()})
+        ref = model.eval()(b)
+    got = OnnxModel(path)(b)
+    p, q = ref["pose_tile"][-1].double(), got["pose_tile"][-1].double()
     return {
-        "corners_px": float(np.abs(oc - corners.numpy()).max()),
-        "pose": float(np.abs(op - poses.numpy()).max()),
+        "position_m": float((p[:, :2] - q[:, :2]).norm(dim=-1).max()),
+        "yaw_deg": float(np.degrees(angle_diff(p[:, 2], q[:, 2]).abs().max())),
+        "corners_px": float((ref["corners"][-1] - got["corners"][-1]).abs().max()),
     }

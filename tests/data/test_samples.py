@@ -11,6 +11,7 @@ from pyquaternion import Quaternion
 from torch.utils.data import DataLoader
 
 from holo.config import grids
+from holo.data.batch import INPUT_KEYS, TARGET_KEYS, check_batch
 from holo.data.datamodule import build_dataset
 from holo.data.dataset import collate
 from holo.errors import InputError
@@ -41,6 +42,8 @@ def test_shapes_and_dtypes(val_set, synth_root):
     assert (
         s["pose_gt"].dtype == torch.float64 and s["H_gt"].shape == (3, 3) and s["corners_gt"].shape == (4, 2)
     )
+    sizes = check_batch(collate([s, val_set[1]]), (*INPUT_KEYS, *TARGET_KEYS), H=h, W=w, Hb=bev.height)
+    assert sizes["B"] == 2 and sizes["N"] == 6 and (sizes["Hm"], sizes["Wm"]) == (tile.height, tile.width)
     train = build_dataset(cfg, "train", train=True)
     assert train[0]["images"].shape[0] == 5  # a random 5 of the 6 cameras in training
 

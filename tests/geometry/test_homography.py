@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 import pytest
 import torch
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from holo.geometry import (
@@ -17,6 +17,7 @@ from holo.geometry import (
     homography_to_displacement,
     homography_to_pose,
     homography_to_relative_pose,
+    inv3x3,
     pose_to_homography,
     relative_pose_to_homography,
 )
@@ -137,3 +138,13 @@ def test_gradient_through_degenerate_quad_is_finite():
     assert not res.valid.any()
     res.h.sum().backward()
     assert torch.isfinite(disp.grad).all()
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.lists(st.floats(-3, 3), min_size=9, max_size=9))
+def test_inv3x3_matches_the_matrix_inverse(values):
+    m = torch.tensor(values, dtype=torch.float64).view(3, 3) + 4 * torch.eye(3, dtype=torch.float64)
+    assume(abs(torch.linalg.det(m)) > 1e-2)
+    assert torch.allclose(inv3x3(m), torch.linalg.inv(m), atol=1e-9)
+    k = torch.tensor([[1266.4, 0.0, 816.3], [0.0, 1266.4, 491.5], [0.0, 0.0, 1.0]])
+    assert torch.allclose(inv3x3(k[None].expand(2, 3, 3)) @ k, torch.eye(3), atol=1e-6)

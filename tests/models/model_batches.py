@@ -11,6 +11,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from holo import config as holo_config
 from holo.config import grids
+from holo.data.batch import INPUT_KEYS, TARGET_KEYS, check_batch
 from holo.geometry import SE2, apply_homography, homography_to_corners, relative_pose_to_homography
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
@@ -54,7 +55,7 @@ def random_raster(n: int, h: int, w: int, gen: torch.Generator, blob_px: int = 8
 def make_batch(
     cfg: DictConfig, batch: int = 2, seed: int = 0, exact_warp: bool = False
 ) -> dict[str, torch.Tensor]:
-    """A batch in the model contract; with ``exact_warp`` the BEV target is the map warped by H_gt."""
+    """A batch in the model contract (``holo.data.batch``, checked); with ``exact_warp`` the BEV target is the map warped by H_gt."""
     gen = torch.Generator().manual_seed(seed)
     bev, map_grid = grids(cfg)
     h_img, w_img = cfg.data.image_size
@@ -88,7 +89,7 @@ def make_batch(
         bev_target = (F.grid_sample(map_raster, grid, mode="nearest", align_corners=False) > 0.5).float()
     else:
         bev_target = random_raster(batch, bev.height, bev.width, gen)
-    return {
+    out = {
         "images": torch.randn(batch, n_cam, 3, h_img, w_img, generator=gen),
         "intrinsics": k.expand(batch, -1, -1, -1).clone(),
         "sensor2ego_rot": rot.expand(batch, -1, -1, -1).clone(),
@@ -102,3 +103,5 @@ def make_batch(
         "H_gt": h_gt,
         "corners_gt": homography_to_corners(h_gt, bev.corners_px()),
     }
+    check_batch(out, (*INPUT_KEYS, *TARGET_KEYS), H=h_img, W=w_img, Hm=map_grid.height, Hb=bev.height)
+    return out

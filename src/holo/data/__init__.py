@@ -1,19 +1,29 @@
-"""Datasets: adapters (nuScenes, synthetic nuScenes), training samples, map tiles, loaders."""
+"""Datasets: adapters (nuScenes, synthetic nuScenes, Argoverse 2), training samples, map tiles, loaders,
+and the batch contract (``holo.data.batch``).
 
-from holo.data.augment import AugmentConfig
-from holo.data.dataset import LocalizationDataset, SampleConfig, collate
-from holo.data.frames import CameraFrame, DatasetAdapter, Frame, LocationMaps
-from holo.data.priors import sample_prior, token_rng
+The names below load on first use, so that ``holo.data.batch`` (imported by the models) does not pull
+in the OSM and dataset stack.
+"""
 
-__all__ = [
-    "AugmentConfig",
-    "CameraFrame",
-    "DatasetAdapter",
-    "Frame",
-    "LocalizationDataset",
-    "LocationMaps",
-    "SampleConfig",
-    "collate",
-    "sample_prior",
-    "token_rng",
-]
+from importlib import import_module
+
+_EXPORTS = {
+    "AugmentConfig": "holo.data.augment",
+    "CameraFrame": "holo.data.frames",
+    "DatasetAdapter": "holo.data.frames",
+    "Frame": "holo.data.frames",
+    "LocalizationDataset": "holo.data.dataset",
+    "LocationMaps": "holo.data.frames",
+    "SampleConfig": "holo.data.dataset",
+    "collate": "holo.data.dataset",
+    "sample_prior": "holo.data.priors",
+    "token_rng": "holo.data.priors",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        return getattr(import_module(_EXPORTS[name]), name)
+    raise AttributeError(f"module 'holo.data' has no attribute {name!r}")

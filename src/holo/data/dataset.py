@@ -13,7 +13,8 @@ import torch
 from PIL import Image
 from torch.utils.data import Dataset
 
-from holo.data.augment import AugmentConfig, post_transform, sample_transform, to_network_image
+from holo.data.augment import AugmentConfig
+from holo.data.batch import camera_inputs, camera_transforms
 from holo.data.calibration import check_camera, check_pose
 from holo.data.frames import DatasetAdapter, Frame
 from holo.data.maps import MapProvider
@@ -158,16 +159,24 @@ class LocalizationDataset(Dataset):
             keep = np.sort(aug_rng.choice(len(cams), self.cfg.train_cameras, replace=False))
             cams = [cams[i] for i in keep]
         out_hw = tuple(self.cfg.image_size)
-        images, post_rots, post_trans = [], [], []
+        files = []
         for cam in cams:
             check_camera(cam.intrinsics, cam.sensor2ego_rot, cam.sensor2ego_trans, f"camera {cam.name}")
-            data, (h, w) = read_image(cam.image_path)
-            affine = sample_transform((h, w), out_hw, self.cfg.augment, aug_rng)
-            img, factor = decode_image(data, cam.image_path, float(np.abs(affine[:, :2]).max()), (h, w))
-            images.append(to_network_image(img, affine, out_hw, factor))
-            r, t = post_transform(affine)
-            post_rots.append(r)
-            post_trans.append(t)
+            files.append(read_image(cam.image_path))
+        affines = camera_transforms([hw for _, hw in files], out_hw, self.cfg.augment, aug_rng)
+        decoded = [
+            decode_image(data, cam.image_path, float(np.abs(a[:, :2]).max()), hw)
+            for cam, (data, hw), a in zip(cams, files, affines, strict=True)
+        ]
+        sample = camera_inputs(
+            [img for img, _ in decoded],
+            np.stack([c.intrinsics for c in cams]),
+            np.stack([c.sensor2ego_rot for c in cams]),
+            np.stack([c.sensor2ego_trans for c in cams]),
+            out_hw,
+            affines,
+            [factor for _, factor in decoded],
+        )
 
         gt = frame.ego_pose
         check_pose(gt, "ego pose")
@@ -187,12 +196,7 @@ class LocalizationDataset(Dataset):
         )
         f32 = lambda a: torch.as_tensor(np.asarray(a), dtype=torch.float32)  # noqa: E731
         return {
-            "images": torch.from_numpy(np.stack(images)),
-            "intrinsics": f32([c.intrinsics for c in cams]),
-            "sensor2ego_rot": f32([c.sensor2ego_rot for c in cams]),
-            "sensor2ego_trans": f32([c.sensor2ego_trans for c in cams]),
-            "post_rot": f32(post_rots),
-            "post_trans": f32(post_trans),
+            **sample,
             "map": f32(tiles.map_input),
             "map_target": f32(tiles.map_target),
             "bev_target": f32(tiles.bev_target),

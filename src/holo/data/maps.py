@@ -37,6 +37,19 @@ class SampleTiles:
     bev_target: np.ndarray  # [2, Hb, Wb] at the ground truth
 
 
+def prior_tile(raster: CityRaster, prior, grid: GridSpec, where: str) -> np.ndarray:
+    """The map-input tile [C, Hm, Wm] at a prior (x, y, yaw); a prior whose tile lies entirely outside
+    the raster raises ``InputError`` naming ``where`` (e.g. "the OSM map of 'boston-seaport'") instead of a zero tile."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", OutsideMapWarning)
+        try:
+            return raster.tile(*prior, grid)
+        except OutsideMapWarning as exc:
+            raise InputError(
+                f"prior {[round(float(v), 1) for v in prior]} has no OSM coverage: its tile lies outside {where}"
+            ) from exc
+
+
 def polygons_as_map(polygons: list[shapely.Polygon], like: OSMMap) -> OSMMap:
     """Wrap arbitrary polygons (e.g. HD drivable area) as the 'building' layer of a map, to rasterize them."""
     b = shapely.total_bounds(polygons) if polygons else None
@@ -158,14 +171,9 @@ class MapProvider:
         bev_target: str,
         bev_buildings: str = "auto",
     ) -> SampleTiles:
-        with warnings.catch_warnings():
-            warnings.simplefilter("error", OutsideMapWarning)
-            try:
-                map_input = self.raster(location, "input", map_grid.mpp).tile(*prior, map_grid)
-            except OutsideMapWarning as exc:
-                raise InputError(
-                    f"prior {tuple(round(v, 1) for v in prior)} has no OSM coverage in '{location}'"
-                ) from exc
+        map_input = prior_tile(
+            self.raster(location, "input", map_grid.mpp), prior, map_grid, f"the OSM map of '{location}'"
+        )
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", OutsideMapWarning)
             map_target = self.raster(location, "map_target", map_grid.mpp).tile(*prior, map_grid)

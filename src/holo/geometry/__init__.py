@@ -16,6 +16,7 @@ from holo.geometry.homography import (
     quad_is_valid,
     relative_pose_to_homography,
 )
+from holo.geometry.linalg import inv3x3
 from holo.geometry.se2 import SE2, rotation_matrix
 
 __all__ = [
@@ -31,6 +32,7 @@ __all__ = [
     "homography_to_displacement",
     "homography_to_pose",
     "homography_to_relative_pose",
+    "inv3x3",
     "pose_to_homography",
     "quad_is_valid",
     "relative_pose_to_homography",

@@ -15,8 +15,9 @@ from omegaconf import DictConfig
 from torch import nn
 
 from holo.config import grids
+from holo.data.batch import CAMERA_KEYS, check_batch
 from holo.errors import InputError
-from holo.geometry import GridSpec
+from holo.geometry import GridSpec, inv3x3
 from holo.models.backbones import ImageBackbone, conv_bn_relu, resnet_layer
 from holo.models.config import require
 
@@ -65,26 +66,32 @@ class LiftSplat(nn.Module):
         rot, trans = batch["sensor2ego_rot"].float(), batch["sensor2ego_trans"].float()
         b, n = k.shape[:2]
         pts = self.frustum.view(1, 1, -1, 3) - post_trans.view(b, n, 1, 3)
-        pts = pts @ torch.linalg.inv(post_rot).transpose(-1, -2)  # undo the image augmentation
+        pts = pts @ inv3x3(post_rot).transpose(-1, -2)  # undo the image augmentation
         pts = torch.cat([pts[..., :2] * pts[..., 2:], pts[..., 2:]], -1)  # (u d, v d, d)
-        cam_to_ego = rot @ torch.linalg.inv(k)
+        cam_to_ego = rot @ inv3x3(k)
         pts = pts @ cam_to_ego.transpose(-1, -2) + trans.view(b, n, 1, 3)
         return pts.view(b, n, *self.frustum.shape)
 
     def splat(self, feats: torch.Tensor, xyz: torch.Tensor) -> torch.Tensor:
-        """Sum frustum features [B, N, D, fh, fw, C] into BEV cells by a single vectorised index_add."""
+        """Sum frustum features [B, N, D, fh, fw, C] into BEV cells by one vectorised index_add."""
         b, c = feats.shape[0], feats.shape[-1]
         g = self.grid
         col = torch.floor(g.width / 2.0 - xyz[..., 1] / g.mpp).long()
         row = torch.floor(g.height / 2.0 - xyz[..., 0] / g.mpp).long()
         z = xyz[..., 2]
         keep = (col >= 0) & (col < g.width) & (row >= 0) & (row < g.height)
-        keep &= (z >= self.z_range[0]) & (z < self.z_range[1])
+        keep = keep & (z >= self.z_range[0]) & (z < self.z_range[1])
         bidx = torch.arange(b, device=feats.device).view(b, *([1] * (xyz.dim() - 2)))
-        flat = (bidx * g.height + row) * g.width + col
-        out = feats.new_zeros(b * g.height * g.width, c)
-        out.index_add_(0, flat[keep], feats[keep])
-        return out.view(b, g.height, g.width, c).permute(0, 3, 1, 2)
+        cells = b * g.height * g.width
+        # Points outside the grid go to one extra cell, dropped after: shapes stay static (ONNX, no
+        # boolean indexing) and nothing is copied per point.
+        flat = torch.where(keep, (bidx * g.height + row) * g.width + col, cells)
+        out, flat, feats = feats.new_zeros(cells + 1, c), flat.reshape(-1), feats.reshape(-1, c)
+        if torch.onnx.is_in_onnx_export():  # index_add exports without accumulating repeated indices
+            out = out.scatter_add(0, flat.unsqueeze(1).expand(-1, c), feats)
+        else:  # on a CPU 4x faster than scatter_add, 5x faster than indexing the kept points
+            out = out.index_add(0, flat, feats)
+        return out[:cells].view(b, g.height, g.width, c).permute(0, 3, 1, 2)
 
     def forward(self, cam_feats: torch.Tensor, batch: dict[str, torch.Tensor]) -> torch.Tensor:
         """[B*N, C_in, fh, fw] camera features -> [B, C_ctx, H_bev, W_bev]."""
@@ -171,25 +178,14 @@ class BEVPerception(nn.Module):
 def check_inputs(
     batch: dict[str, torch.Tensor], bev: BEVPerception, bev_grid: GridSpec, map_grid: GridSpec
 ) -> None:
-    """Refuse a batch whose map tile or BEV input (images, or the oracle's masks) does not fit the model."""
-    m = batch.get("map")
-    if m is None or m.dim() != 4 or tuple(m.shape[-2:]) != (map_grid.height, map_grid.width):
-        got = None if m is None else tuple(m.shape)
-        raise InputError(f"batch['map'] must be [B, 2, {map_grid.height}, {map_grid.width}], got {got}")
+    """Refuse a batch whose map tile or BEV input (the camera keys, or the oracle's masks) does not fit
+    the model (``holo.data.batch``: the contract)."""
+    sizes = {"Hm": map_grid.height, "Wm": map_grid.width}
     if bev.mode == "oracle":
-        t = batch.get("bev_target")
-        if t is None or tuple(t.shape[-2:]) != (bev_grid.height, bev_grid.width):
-            got = None if t is None else tuple(t.shape)
-            raise InputError(
-                f"oracle BEV needs batch['bev_target'] [B, 2, {bev_grid.height}, {bev_grid.width}], got {got}"
-            )
+        check_batch(batch, ("map", "bev_target"), **sizes, Hb=bev_grid.height, Wb=bev_grid.width)
     else:
-        im = batch.get("images")
-        if im is None or im.dim() != 5 or tuple(im.shape[-2:]) != bev.image_size:
-            got = None if im is None else tuple(im.shape)
-            raise InputError(
-                f"batch['images'] must be [B, N, 3, {', '.join(map(str, bev.image_size))}], got {got}"
-            )
+        h, w = bev.image_size
+        check_batch(batch, ("map", *CAMERA_KEYS), **sizes, H=h, W=w)
 
 
 def build_bev(cfg: DictConfig) -> BEVPerception:

@@ -20,8 +20,9 @@ from holo.errors import InputError
 from holo.geometry import GridSpec
 from holo.models.bev import BEVPerception, build_bev, check_inputs
 from holo.models.config import require
-from holo.models.estimator import CorrelationEstimator
+from holo.models.estimator import CorrelationEstimator, stack_states
 from holo.models.holo_ca import CrossAttentionEstimator
+from holo.models.homography_head import pose_state
 from holo.models.map_encoder import MapEncoder
 from holo.models.orienternet import build_orienternet
 from holo.models.template import build_template, margin_confidence
@@ -53,15 +54,21 @@ class HOLO(nn.Module):
     def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, Any]:
         self.check_batch(batch)
         phi_bev, bev_logits = self.bev(batch)
-        phi_map, map_logits = self.map_encoder(batch["map"])
         init = None
         if self.coarse is not None:
             # Coarse-to-fine: an exhaustive search of this model's BEV probabilities (the true masks for
             # the oracle) over the tile gives the estimate the iterations start from.
             prob = batch["bev_target"] if self.bev.mode == "oracle" else torch.sigmoid(bev_logits.detach())
             init, score, margin = self.coarse.search(prob.float(), batch["map"])
-        kw = {} if init is None else {"init_pose": init, "iterations": self.coarse_iterations}
-        out: dict[str, Any] = self.estimator(phi_bev, phi_map, **kw)
+        if init is not None and self.coarse_iterations == 0 and not self.training:
+            # The search's estimate is final: the map encoder and estimator would run for nothing. The
+            # map belief reported is the search's, as for model.name=template.
+            out: dict[str, Any] = stack_states([pose_state(init, self.bev_grid, self.map_grid)])
+            map_logits = self.coarse.map_logits(batch["map"])
+        else:
+            phi_map, map_logits = self.map_encoder(batch["map"])
+            kw = {} if init is None else {"init_pose": init, "iterations": self.coarse_iterations}
+            out = self.estimator(phi_bev, phi_map, **kw)
         out["bev_logits"], out["map_logits"] = bev_logits, map_logits
         if init is not None:
             out["coarse_pose_tile"], out["coarse_score"], out["coarse_margin"] = init, score, margin

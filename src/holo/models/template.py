@@ -32,10 +32,11 @@ from omegaconf import DictConfig, OmegaConf
 from torch import nn
 
 from holo.config import grids
+from holo.data.batch import check_batch
 from holo.errors import InputError
 from holo.files import read_checkpoint
 from holo.geometry import SE2, GridSpec, apply_homography, homography_to_corners, relative_pose_to_homography
-from holo.models.bev import build_bev
+from holo.models.bev import build_bev, check_inputs
 from holo.models.pose_volume import PoseVolume
 
 #: Clamp of probabilities before logs, so 0/1 oracle masks give finite logits.
@@ -253,19 +254,12 @@ class TemplateMatcher(PoseVolume):
         return torch.sigmoid(logits.float()), logits
 
     def check_batch(self, batch: dict[str, torch.Tensor]) -> None:
-        m, g = batch.get("map"), self.map_grid
-        if m is None or m.dim() != 4 or tuple(m.shape[-2:]) != (g.height, g.width) or m.shape[1] < 2:
-            got = None if m is None else tuple(m.shape)
-            raise InputError(f"batch['map'] must be [B, 2, {g.height}, {g.width}], got {got}")
-        key = "bev_target" if self.bev is None else "images"
-        if batch.get(key) is None:
-            raise InputError(f"the template matcher needs batch[{key!r}]")
+        """Refuse a batch that does not fit the search (``holo.data.batch``: the contract)."""
         if self.bev is None:
-            b = self.bev_grid
-            if tuple(batch["bev_target"].shape[-2:]) != (b.height, b.width):
-                raise InputError(
-                    f"batch['bev_target'] must be [B, 2, {b.height}, {b.width}], got {tuple(batch['bev_target'].shape)}"
-                )
+            g, b = self.map_grid, self.bev_grid
+            check_batch(batch, ("map", "bev_target"), Hm=g.height, Wm=g.width, Hb=b.height, Wb=b.width)
+        else:
+            check_inputs(batch, self.bev, self.bev_grid, self.map_grid)
 
     def scores(self, bev_prob: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
         """LLR of every candidate: [B, n_yaw, 2r+1, 2r+1] (rows: shift in v, columns: in u); -inf off the
@@ -289,23 +283,26 @@ class TemplateMatcher(PoseVolume):
         with torch.autocast(device_type=map_input.device.type, enabled=False):
             return self.refine(self.scores(bev_prob.float(), self.map_probabilities(map_input[:, :2])))
 
+    def map_logits(self, map_input: torch.Tensor) -> torch.Tensor:
+        """[B, 2, Hm, Wm] logits of the search's belief P(class | map) (nearest ring), for the map IoU."""
+        q = self.map_probabilities(map_input[:, :2])[:, 0].clamp(EPS, 1 - EPS)
+        return torch.log(q) - torch.log1p(-q)
+
     def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, Any]:
         self.check_batch(batch)
         bev_prob, bev_logits = self.bev_probabilities(batch)
         pose, best, margin = self.search(bev_prob, batch["map"])
-        q = self.map_probabilities(batch["map"][:, :2])[:, 0]
         rel = SE2(pose.double())
         h = relative_pose_to_homography(rel, self.bev_grid, self.map_grid).float()
         corners = homography_to_corners(h, self.bev_grid.corners_px(device=h.device))
         valid = torch.isfinite(best)
-        qc = q.clamp(EPS, 1 - EPS)
         return {
             "pose_tile": [pose],
             "homography": [h],
             "corners": [corners],
             "valid": [valid],
             "bev_logits": bev_logits,
-            "map_logits": torch.log(qc) - torch.log1p(-qc),  # the map model's belief, for the map IoU
+            "map_logits": self.map_logits(batch["map"]),
             "score": best,
             "score_margin": margin,
             "confidence": margin_confidence(margin),

@@ -1,0 +1,83 @@
+"""A holo model exported to ONNX (``holo.export``), run by onnxruntime with the torch model's interface."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from holo.config import grids
+from holo.errors import InputError
+from holo.geometry import SE2, homography_to_corners, relative_pose_to_homography
+
+
+class OnnxModel:
+    """``OnnxModel(path)(batch)`` -> the output dict of the torch model (``pose_tile``, ``homography``,
+    ``corners`` per iteration, ``bev_logits`` where the graph computes them). The search that follows a
+    ``bev`` graph runs in PyTorch, built from the config stored in the file. CPU only."""
+
+    def __init__(self, path: str | Path, threads: int | None = None) -> None:
+        import onnxruntime as ort
+
+        from holo.export import CONFIG_KEY, KIND_KEY
+
+        path = Path(path)
+        if not path.is_file():
+            raise InputError(f"ONNX model {path} does not exist")
+        opts = ort.SessionOptions()
+        if threads:
+            opts.intra_op_num_threads = threads
+        try:
+            self.session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+        except Exception as exc:  # onnxruntime raises its own exception types for unreadable files
+            raise InputError(f"cannot load ONNX model {path}: {exc}") from exc
+        meta = self.session.get_modelmeta().custom_metadata_map
+        if CONFIG_KEY not in meta or KIND_KEY not in meta:
+            raise InputError(f"ONNX model {path} was not written by holo export (no {CONFIG_KEY} metadata)")
+        self.cfg: DictConfig = OmegaConf.create(meta[CONFIG_KEY])
+        self.kind = meta[KIND_KEY]
+        self.inputs = [i.name for i in self.session.get_inputs()]
+        self.bev_grid, self.map_grid = grids(self.cfg)
+        self.search = None
+        if self.kind == "bev":
+            from holo.models.template import build_template
+
+            section = "model.template" if self.cfg.model.get("name") == "template" else "model.coarse"
+            self.search = build_template(self.cfg, self.bev_grid, self.map_grid, section=section, oracle=True)
+
+    def to(self, device: str | torch.device) -> OnnxModel:
+        if torch.device(device).type != "cpu":
+            raise InputError("the ONNX backend runs on the CPU (onnxruntime's CPU provider)")
+        return self
+
+    def eval(self) -> OnnxModel:
+        return self
+
+    def __call__(self, batch: dict[str, torch.Tensor]) -> dict[str, Any]:
+        feed = {}
+        for key in self.inputs:
+            if key not in batch:
+                raise InputError(f"the ONNX model needs batch[{key!r}]")
+            feed[key] = batch[key].detach().cpu().float().numpy()
+        outs = [torch.from_numpy(np.asarray(o)) for o in self.session.run(None, feed)]
+        if self.kind == "poses":
+            corners, poses, hs = outs
+            return {
+                "corners": list(corners.unbind(1)),
+                "pose_tile": list(poses.unbind(1)),
+                "homography": list(hs.unbind(1)),
+            }
+        logits = outs[0]
+        pose, _, margin = self.search.search(torch.sigmoid(logits), batch["map"].float().cpu())
+        h = relative_pose_to_homography(SE2(pose.double()), self.bev_grid, self.map_grid).float()
+        corners = homography_to_corners(h, self.bev_grid.corners_px(device=h.device))
+        return {
+            "pose_tile": [pose],
+            "homography": [h],
+            "corners": [corners],
+            "bev_logits": logits,
+            "coarse_margin": margin,
+        }

@@ -15,6 +15,8 @@ model:
     yaw_margin_deg: 3.0
     translation_margin_m: 3.0  # translations: every map cell within data.noise_m·√2 + margin of the centre
     yaw_chunk: 16            # yaws per FFT batch (memory)
+    visible_m: null          # BEV pixels beyond this distance from the ego are unknown (a sensor's range;
+                             # 27 reproduces the camera model's depth range, docs/benchmark.md)
     bev_checkpoint: null     # a holo camera checkpoint: match its predicted BEV (model.bev_input: camera)
     # P(BEV class | map) by distance to the map's pixels of the class (probs[k]: within bands_m[k],
     # probs[-1]: beyond), and the marginal π of the null model; fitted on the benchmark's training split

@@ -272,3 +272,23 @@ def test_range_rings_fit_a_blurred_far_bev_apart_and_equal_models_change_nothing
     assert torch.allclose(s1[fin], s3[fin], rtol=1e-4, atol=1e-4 * float(s1[fin].abs().max()))
     with pytest.raises(InputError, match="range rings"):
         TemplateMatcher(bev, map_grid, 30.0, 30.0, rings_m=(8.0,), road=(EXACT["road"],) * 3)
+
+
+def test_visible_range_ignores_the_bev_beyond_it():
+    """``visible_m``: BEV pixels beyond it do not count (whatever they hold), nearer ones do."""
+    bev, map_grid = GridSpec(128, 128, 0.5), GridSpec(128, 128, 1.0)
+    batch = _batch(World(4), bev, map_grid, POSES[:2])
+    seen = TemplateMatcher(bev, map_grid, 30.0, 30.0, visible_m=20.0, **EXACT)
+    q = seen.map_probabilities(batch["map"][:, :2])
+    far = ~seen.rings[0].bool()
+    assert far.any() and not far.all()
+    noise = torch.rand(batch["bev_target"].shape, generator=torch.Generator().manual_seed(0))
+    other = torch.where(far, noise, batch["bev_target"])
+    a, b = seen.scores(batch["bev_target"], q), seen.scores(other, q)
+    fin = torch.isfinite(a)
+    assert torch.allclose(a[fin], b[fin], rtol=1e-5, atol=1e-4)
+    everything = TemplateMatcher(bev, map_grid, 30.0, 30.0, **EXACT)
+    c = everything.scores(other, everything.map_probabilities(batch["map"][:, :2]))
+    assert not torch.allclose(a[fin], c[fin], rtol=1e-3)
+    with pytest.raises(InputError, match="visible_m"):
+        TemplateMatcher(bev, map_grid, 30.0, 30.0, visible_m=0.0)

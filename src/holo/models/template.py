@@ -112,6 +112,7 @@ class TemplateMatcher(PoseVolume):
         translation_margin_m: float = 3.0,
         yaw_chunk: int = 16,
         bev: nn.Module | None = None,
+        visible_m: float | None = None,
     ) -> None:
         try:
             super().__init__(
@@ -142,6 +143,10 @@ class TemplateMatcher(PoseVolume):
         self.ring_models = tuple(zip(*per_ring, strict=True))
         self.classes = self.ring_models[0]  # the bands; the nearest ring's probabilities for map_logits
         self.rings_m = tuple(float(r) for r in rings_m)
+        if visible_m is not None and not visible_m > 0:
+            raise InputError(f"model.template.visible_m must be > 0 or null, got {visible_m}")
+        #: BEV pixels farther than this from the ego are unknown (not matched): a sensor's range.
+        self.visible_m = None if visible_m is None else float(visible_m)
         self.register_buffer("rings", self._ring_masks(), False)
         self.bev = bev
 
@@ -163,7 +168,8 @@ class TemplateMatcher(PoseVolume):
         uv = g.pixel_centers(torch.float64)
         r = (uv - torch.tensor([g.width / 2.0, g.height / 2.0], dtype=torch.float64)).norm(dim=-1) * g.mpp
         bounds = (0.0, *self.rings_m, math.inf)
-        return torch.stack([((r >= lo) & (r < hi)).float() for lo, hi in itertools.pairwise(bounds)])
+        seen = r < (math.inf if self.visible_m is None else self.visible_m)
+        return torch.stack([((r >= lo) & (r < hi) & seen).float() for lo, hi in itertools.pairwise(bounds)])
 
     def band_levels(self, map_input: torch.Tensor) -> torch.Tensor:
         """[B, 2, Hm, Wm] map input -> [B, 2, Hm, Wm] long: per class, the index of the pixel's band."""
@@ -424,4 +430,5 @@ def build_template(
         translation_margin_m=float(t.get("translation_margin_m", 3.0)),
         yaw_chunk=int(t.get("yaw_chunk", 16)),
         bev=bev,
+        visible_m=None if t.get("visible_m") is None else float(t.get("visible_m")),
     )

@@ -29,6 +29,11 @@ from holo.models import build_model
 def synthetic_batch(cfg: DictConfig, device: torch.device, batch_size: int = 1) -> dict[str, torch.Tensor]:
     """A batch (``holo.data.batch``, training targets included) of rigs of cameras looking outwards,
     built by the same preprocessing as real images: costs do not depend on the values."""
+    with torch.autocast("cpu", enabled=False):  # built on the CPU in float32 whatever the caller's autocast
+        return {k: v.to(device) for k, v in _synthetic_batch(cfg, batch_size).items()}
+
+
+def _synthetic_batch(cfg: DictConfig, batch_size: int) -> dict[str, torch.Tensor]:
     bev, map_grid = grids(cfg)
     h, w = (int(v) for v in cfg.data.image_size)
     n = int(cfg.data.get("n_cameras", 6))
@@ -57,7 +62,7 @@ def synthetic_batch(cfg: DictConfig, device: torch.device, batch_size: int = 1) 
         "H_gt": h_gt.float(),
         "corners_gt": homography_to_corners(h_gt, bev.corners_px(torch.float64)).float(),
     }
-    return {k_: v.to(device) for k_, v in batch.items()}
+    return batch
 
 
 def median_seconds(fn: Callable[[], object], device: torch.device, repeats: int, warmup: int) -> float:

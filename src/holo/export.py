@@ -23,9 +23,7 @@ from torch import nn
 from holo.data.batch import CAMERA_KEYS
 from holo.errors import InputError
 from holo.files import atomic_path
-
-#: The ONNX metadata keys holo writes.
-CONFIG_KEY, KIND_KEY = "holo_config", "holo_graph"
+from holo.inference.onnx import CONFIG_KEY, KIND_KEY, OnnxModel
 
 
 def graph_kind(model: nn.Module) -> str:
@@ -109,7 +107,6 @@ def onnx_parity(model: nn.Module, cfg: DictConfig, path: str | Path, batch: int 
     batch of another size than the exported one."""
     from holo.bench import synthetic_batch
     from holo.geometry import angle_diff
-    from holo.inference.onnx import OnnxModel
 
     b = synthetic_batch(cfg, torch.device("cpu"), batch)
     with torch.inference_mode():

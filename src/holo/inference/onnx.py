@@ -13,6 +13,9 @@ from holo.config import grids
 from holo.errors import InputError
 from holo.geometry import SE2, homography_to_corners, relative_pose_to_homography
 
+#: The ONNX metadata keys ``holo.export`` writes: the experiment config (YAML) and the graph's kind.
+CONFIG_KEY, KIND_KEY = "holo_config", "holo_graph"
+
 
 class OnnxModel:
     """``OnnxModel(path)(batch)`` -> the output dict of the torch model (``pose_tile``, ``homography``,
@@ -21,8 +24,6 @@ class OnnxModel:
 
     def __init__(self, path: str | Path, threads: int | None = None) -> None:
         import onnxruntime as ort
-
-        from holo.export import CONFIG_KEY, KIND_KEY
 
         path = Path(path)
         if not path.is_file():

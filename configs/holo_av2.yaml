@@ -10,9 +10,5 @@ defaults: [holo_nuscenes.yaml]
 
 data:
   dataset: av2
-  cameras: null            # the seven ring cameras (holo.data.av2.RING_CAMERAS)
-  n_cameras: 7
+  n_cameras: 7             # the ring cameras (data.cameras: null); OSM from DATAROOT/osm/<CITY>.osm[.pbf]
   train_cameras: 6
-  keyframe_hz: 2.0
-  osm_dir: null            # null: DATAROOT/osm/<CITY>.osm[.pbf]
-  bev_target: hd_drivable

@@ -5,9 +5,5 @@ defaults: [holo_synth_cpu.yaml]
 
 data:
   dataset: av2
-  cameras: null
   n_cameras: 7
   train_cameras: 6
-  keyframe_hz: 2.0
-  osm_dir: null
-  bev_target: hd_drivable

@@ -1,18 +1,11 @@
 # OrienterNet-style learned exhaustive matching (model.name: orienternet) from the cameras, with
-# holo_synth_cpu.yaml's BEV perception and map encoder: the paper's matching baseline. Keys: docs/model.md.
+# holo_synth_cpu.yaml's BEV perception and map encoder: the paper's matching baseline. The matcher is
+# model.orienternet's defaults: unit 8-d features matched by cosine similarity at a learned
+# temperature, yaws every 2 deg and every map pixel of the prior's range, the pose volume's NLL
+# weighted by loss.lambda_nll = 100. Keys: docs/model.md.
 defaults: [holo_synth_cpu.yaml]
 
 model:
   name: orienternet
   estimator:
     iterations: 1           # one estimate per sample (the inherited HOLO estimator section is unused)
-  orienternet:
-    match_dim: 8            # unit feature vectors matched by cosine similarity
-    temperature: 10.0       # initial τ of the scores (learned)
-    yaw_step_deg: 2.0       # candidate yaws over ±(data.noise_deg + yaw_margin_deg)
-    yaw_margin_deg: 3.0
-    translation_margin_m: 3.0   # candidate shifts: every map pixel within data.noise_m·√2 + this
-    yaw_chunk: 16
-
-loss:
-  lambda_nll: 100.0         # weight of the pose volume's NLL (holo's choice: the scale of λ_sem·BCE)

@@ -11,12 +11,11 @@ model:
   coarse:
     enabled: true
     refine_iterations: 0
-    road: {bands_m: [1.0, 2.0, 3.0, 4.0, 5.0, 6.0], probs: [0.835, 0.793, 0.666, 0.456, 0.29, 0.193, 0.058], marginal: 0.225}
-    building: {bands_m: [0.0, 1.0, 3.0], probs: [0.909, 0.663, 0.44, 0.127], marginal: 0.411}
+    road: {probs: [0.835, 0.793, 0.666, 0.456, 0.29, 0.193, 0.058], marginal: 0.225}
+    building: {probs: [0.909, 0.663, 0.44, 0.127], marginal: 0.411}
 
 train:
   stage: bev
   steps: 1800
   val_every: 450
-  ckpt_every: 100
   threads: 2

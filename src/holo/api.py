@@ -42,7 +42,7 @@ class Localizer:
         self.model = model.to(self.device).eval()
         self.bev_grid, self.map_grid = grids(cfg)
         self.image_size = tuple(int(v) for v in cfg.data.image_size)
-        self.n_cameras = int(cfg.data.get("n_cameras", 6))
+        self.n_cameras = cfg.data.n_cameras
         self._rasters: dict[tuple, tuple[object, CityRaster]] = {}
 
     @classmethod

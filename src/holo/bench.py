@@ -8,6 +8,7 @@ the difference between the largest and smallest iteration counts asked for, per 
 
 from __future__ import annotations
 
+import copy
 import os
 import platform
 import statistics
@@ -36,7 +37,7 @@ def synthetic_batch(cfg: DictConfig, device: torch.device, batch_size: int = 1) 
 def _synthetic_batch(cfg: DictConfig, batch_size: int) -> dict[str, torch.Tensor]:
     bev, map_grid = grids(cfg)
     h, w = (int(v) for v in cfg.data.image_size)
-    n = int(cfg.data.get("n_cameras", 6))
+    n = cfg.data.n_cameras
     yaw = torch.arange(n) * (2 * torch.pi / n)
     c, s, z, o = yaw.cos(), yaw.sin(), torch.zeros(n), torch.ones(n)
     rz = torch.stack(
@@ -146,12 +147,12 @@ def run_benchmark(
         "device": _device_name(dev),
         "torch": torch.__version__,
         "threads": torch.get_num_threads(),
-        "config_model": cfg.model.get("name", "holo"),
+        "config_model": cfg.model.name,
         "repeats": repeats,
         "runs": {},
     }
     for n in iterations:
-        c = OmegaConf.create(OmegaConf.to_container(cfg))
+        c = copy.deepcopy(cfg)
         OmegaConf.update(c, "model.estimator.iterations", n)
         torch.manual_seed(0)
         model = build_model(c).to(dev).eval()

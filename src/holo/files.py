@@ -18,8 +18,9 @@ from pathlib import Path
 from typing import BinaryIO
 
 import torch
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
+from holo.config import from_container
 from holo.errors import InputError
 
 
@@ -71,7 +72,7 @@ def read_checkpoint(path: str | Path, map_location: str = "cpu") -> tuple[dict, 
     except (RuntimeError, EOFError, OSError) as exc:
         raise InputError(f"{path} is not a holo checkpoint: {exc}") from exc
     try:
-        saved = OmegaConf.create(ckpt["hyper_parameters"]["cfg"])
+        saved = from_container(ckpt["hyper_parameters"]["cfg"], f"checkpoint {path}")
         if not isinstance(ckpt["state_dict"], dict):
             raise TypeError("state_dict is not a dict")
     except (KeyError, TypeError, IndexError, ValueError) as exc:

@@ -42,7 +42,7 @@ def load_config(name: str, **overrides) -> DictConfig:
     cfg = holo_config.load_config(CONFIGS / name)
     OmegaConf.set_struct(cfg, False)
     for key, value in overrides.items():
-        OmegaConf.update(cfg, key, value, merge=False)
+        OmegaConf.update(cfg, key, value, merge=True)
     return cfg
 
 

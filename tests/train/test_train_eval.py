@@ -388,12 +388,8 @@ def test_bev_stage_trains_perception_only_and_learns_it(synth_root, tmp_path):
     cfg = synth_config(synth_root)
     OmegaConf.set_struct(cfg, False)
     cfg.train.update({**TRAIN, "batch_size": 2, "stage": "bev"})
-    cfg.data.augment = {
-        "resize_lim": [1.0, 1.0],
-        "bot_pct_lim": [0.0, 0.0],
-        "rot_lim_deg": [0.0, 0.0],
-        "flip": False,
-    }
+    fixed = {"resize_lim": [1.0, 1.0], "bot_pct_lim": [0.0, 0.0], "rot_lim_deg": [0.0, 0.0], "flip": False}
+    OmegaConf.update(cfg, "data.augment", fixed, merge=True)
     OmegaConf.set_struct(cfg, True)
     torch.manual_seed(0)
     module = HoloModule(cfg)

@@ -50,7 +50,7 @@ def _fit(args: argparse.Namespace) -> int:
     section = {
         "enabled": True,
         "refine_iterations": args.refine_iterations,
-        "yaw_step_deg": float(OmegaConf.select(cfg, "model.coarse.yaw_step_deg", default=1.0)),
+        "yaw_step_deg": cfg.model.coarse.yaw_step_deg,
         "rings_m": list(matcher.rings_m),
         "road": class_models_config(road),
         "building": class_models_config(building),

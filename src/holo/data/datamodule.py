@@ -9,7 +9,7 @@ from pathlib import Path
 
 import lightning as L
 import torch
-from omegaconf import DictConfig, ListConfig
+from omegaconf import DictConfig
 from torch.utils.data import DataLoader
 
 from holo.config import grids
@@ -22,36 +22,32 @@ from holo.errors import InputError
 
 
 def require_dataroot(data: DictConfig) -> None:
-    if data.get("dataroot") is None:
+    if data.dataroot is None:
         raise InputError("data.dataroot is not set: pass data.dataroot=DIR (a nuScenes-format dataset)")
 
 
 def build_adapter(data: DictConfig) -> DatasetAdapter:
     """The dataset adapter named by ``data.dataset``."""
     require_dataroot(data)
-    cameras = data.get("cameras")
-    if cameras is not None and (
-        not isinstance(cameras, (list, tuple, ListConfig)) or not all(isinstance(c, str) for c in cameras)
-    ):
-        raise InputError(f"data.cameras must be a list of camera names or null, got {cameras!r}")
+    cameras = data.cameras
     if data.dataset == "nuscenes":
         from holo.data.nuscenes import CAMERAS, NuScenesAdapter
 
         return NuScenesAdapter(
             data.dataroot,
-            version=data.get("version"),
-            osm_dir=data.get("osm_dir"),
+            version=data.version,
+            osm_dir=data.osm_dir,
             cameras=tuple(cameras) if cameras else CAMERAS,
-            sdmap_drift=str(data.get("sdmap_drift", "corrected")),
+            sdmap_drift=data.sdmap_drift,
         )
     if data.dataset == "av2":
-        from holo.data.av2 import KEYFRAME_HZ, RING_CAMERAS, AV2Adapter
+        from holo.data.av2 import RING_CAMERAS, AV2Adapter
 
         return AV2Adapter(
             data.dataroot,
-            osm_dir=data.get("osm_dir"),
+            osm_dir=data.osm_dir,
             cameras=tuple(cameras) if cameras else RING_CAMERAS,
-            keyframe_hz=data.get("keyframe_hz", KEYFRAME_HZ),
+            keyframe_hz=data.keyframe_hz,
         )
     raise InputError(f"unknown data.dataset {data.dataset!r}; known: nuscenes, av2")
 
@@ -59,7 +55,7 @@ def build_adapter(data: DictConfig) -> DatasetAdapter:
 def cache_dir(data: DictConfig) -> Path:
     """Where map rasters are cached: ``data.cache_dir``, else DATAROOT/holo/cache where the dataroot is
     writable, else a folder of the user cache (``$XDG_CACHE_HOME/holo``) named after the dataroot."""
-    if data.get("cache_dir"):
+    if data.cache_dir:
         return Path(data.cache_dir)
     root = Path(data.dataroot).absolute()
     inside = root / "holo" / "cache"
@@ -71,22 +67,22 @@ def cache_dir(data: DictConfig) -> Path:
 
 
 def sample_config(data: DictConfig, seed: int = 0) -> SampleConfig:
-    aug = data.get("augment") or {}
+    aug = data.augment
     return SampleConfig(
         image_size=tuple(data.image_size),
         noise_m=float(data.noise_m),
         noise_deg=float(data.noise_deg),
-        train_cameras=int(data.get("train_cameras", 5)),
+        train_cameras=data.train_cameras,
         bev_target=str(data.bev_target),
-        bev_buildings=str(data.get("bev_buildings", "auto")),
+        bev_buildings=data.bev_buildings,
         augment=AugmentConfig(
-            resize_lim=tuple(aug.get("resize_lim", AugmentConfig.resize_lim)),
-            bot_pct_lim=tuple(aug.get("bot_pct_lim", AugmentConfig.bot_pct_lim)),
-            rot_lim_deg=tuple(aug.get("rot_lim_deg", AugmentConfig.rot_lim_deg)),
-            flip=bool(aug.get("flip", AugmentConfig.flip)),
+            resize_lim=tuple(aug.resize_lim),
+            bot_pct_lim=tuple(aug.bot_pct_lim),
+            rot_lim_deg=tuple(aug.rot_lim_deg),
+            flip=aug.flip,
         ),
         seed=seed,
-        on_error=str(data.get("on_error", "raise")),
+        on_error=data.on_error,
     )
 
 
@@ -103,11 +99,9 @@ def build_dataset(
     maps = maps or MapProvider(
         adapter,
         cache_dir(cfg.data),
-        road_width_m=float(cfg.data.get("road_width_m", 5.0)),
+        road_width_m=cfg.data.road_width_m,
     )
-    return LocalizationDataset(
-        adapter, split, sample_config(cfg.data, int(cfg.get("seed", 0))), bev, map_grid, maps, train
-    )
+    return LocalizationDataset(adapter, split, sample_config(cfg.data, cfg.seed), bev, map_grid, maps, train)
 
 
 def _ignore_sigterm(worker_id: int) -> None:
@@ -131,15 +125,15 @@ class HoloDataModule(L.LightningDataModule):
         adapter = build_adapter(data)
         maps = None
         if stage in (None, "fit") and self.train_set is None:
-            self.train_set = build_dataset(self.cfg, data.get("train_split", "train"), True, adapter)
+            self.train_set = build_dataset(self.cfg, data.train_split, True, adapter)
             maps = self.train_set.maps
         if self.val_set is None:
-            self.val_set = build_dataset(self.cfg, data.get("val_split", "val"), False, adapter, maps)
+            self.val_set = build_dataset(self.cfg, data.val_split, False, adapter, maps)
 
     def _loader(self, ds: LocalizationDataset, shuffle: bool, epoch: int = 0) -> DataLoader:
         t = self.cfg.train
-        workers = int(t.get("num_workers", 0))
-        sampler = EpochSampler(len(ds), int(self.cfg.get("seed", 0)), epoch, shuffle=shuffle)
+        workers = t.num_workers
+        sampler = EpochSampler(len(ds), self.cfg.seed, epoch, shuffle=shuffle)
         return ResumableDataLoader(
             ds,
             batch_size=int(t.batch_size),

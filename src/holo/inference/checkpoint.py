@@ -12,7 +12,6 @@ from torch import nn
 from holo.errors import InputError
 from holo.files import atomic_path, read_checkpoint
 from holo.models import build_model
-from holo.models.template import DEFAULT_BUILDING, DEFAULT_ROAD
 
 #: Config sections that must match between a checkpoint and the evaluation config. The grids and data
 #: settings may differ (e.g. the BEV resolution of the cross-resolution table): the weights do not
@@ -34,28 +33,13 @@ def _flatten(d: dict, prefix: str = "") -> dict:
 KEY_FIELDS = ("model.name", "model.bev_input", "model.feature_dim", "model.estimator.head")
 #: Model keys that change inference but not the weights: they may differ between checkpoint and config.
 RUNTIME_MODEL_KEYS = ("model.coarse.",)
-#: What a checkpoint trained before a key existed gets for it (so it can be overridden on the command line).
-MODEL_DEFAULTS = {
-    "model": {
-        "coarse": {
-            "enabled": False,
-            "refine_iterations": None,
-            "yaw_step_deg": 1.0,
-            "road": DEFAULT_ROAD.as_config(),
-            "building": DEFAULT_BUILDING.as_config(),
-        }
-    }
-}
 
 
 def checkpoint_config(path: str | Path) -> DictConfig:
     """The full config a checkpoint was trained with (struct mode, so overrides are checked), for
-    evaluating it on another dataroot without its YAML: ``holo eval --checkpoint CKPT data.dataroot=DIR``."""
-    _, saved = read_checkpoint(path)
-    if OmegaConf.select(saved, "model.name", default="holo") == "holo":
-        saved = OmegaConf.merge(MODEL_DEFAULTS, saved)
-    OmegaConf.set_struct(saved, True)
-    return saved
+    evaluating it on another dataroot without its YAML: ``holo eval --checkpoint CKPT data.dataroot=DIR``.
+    Keys the checkpoint predates get the schema's defaults."""
+    return read_checkpoint(path)[1]
 
 
 def load_model(
@@ -68,12 +52,16 @@ def load_model(
     ckpt, saved = read_checkpoint(path, map_location)
     if cfg is not None:
         a = _flatten({s: OmegaConf.to_container(saved[s]) for s in ARCH_SECTIONS if s in saved})
+        # A value that follows a data setting (an interpolation) is the checkpoint's: its model is built
+        # with the value it was trained with, so a config at another prior range still matches.
         b = _flatten({s: OmegaConf.to_container(cfg[s]) for s in ARCH_SECTIONS if s in cfg})
+        b = {k: v for k, v in b.items() if not (isinstance(v, str) and v.startswith("${"))}
         diff = sorted(
             (
                 k
                 for k in a.keys() | b.keys()
-                if a.get(k) != b.get(k)
+                if k in b
+                and a.get(k) != b[k]
                 and not k.endswith(".weights")
                 and not any(k.startswith(p) for p in RUNTIME_MODEL_KEYS)
             ),
@@ -84,9 +72,7 @@ def load_model(
             more = f", and {len(diff) - 6} more" if len(diff) > 6 else ""
             raise InputError(f"checkpoint {path} was trained with another config: {shown}{more}")
         saved = OmegaConf.merge(saved, {"grid": cfg.grid, "data": cfg.data})
-        coarse = OmegaConf.select(cfg, "model.coarse", default=None)
-        if coarse is not None:
-            saved = OmegaConf.merge(saved, {"model": {"coarse": coarse}})
+        saved = OmegaConf.merge(saved, {"model": {"coarse": cfg.model.coarse}})
     model = build_model(saved)
     state = {k[len("model.") :]: v for k, v in ckpt["state_dict"].items() if k.startswith("model.")}
     if not state:

@@ -9,7 +9,7 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from holo.config import grids
+from holo.config import from_container, grids
 from holo.errors import InputError
 from holo.geometry import SE2, homography_to_corners, relative_pose_to_homography
 
@@ -38,7 +38,7 @@ class OnnxModel:
         meta = self.session.get_modelmeta().custom_metadata_map
         if CONFIG_KEY not in meta or KIND_KEY not in meta:
             raise InputError(f"ONNX model {path} was not written by holo export (no {CONFIG_KEY} metadata)")
-        self.cfg: DictConfig = OmegaConf.create(meta[CONFIG_KEY])
+        self.cfg: DictConfig = from_container(OmegaConf.create(meta[CONFIG_KEY]), f"ONNX model {path}")
         self.kind = meta[KIND_KEY]
         self.inputs = [i.name for i in self.session.get_inputs()]
         self.bev_grid, self.map_grid = grids(self.cfg)
@@ -46,7 +46,7 @@ class OnnxModel:
         if self.kind == "bev":
             from holo.models.template import build_template
 
-            section = "model.template" if self.cfg.model.get("name") == "template" else "model.coarse"
+            section = "model.template" if self.cfg.model.name == "template" else "model.coarse"
             self.search = build_template(self.cfg, self.bev_grid, self.map_grid, section=section, oracle=True)
 
     def to(self, device: str | torch.device) -> OnnxModel:

@@ -19,7 +19,6 @@ from holo.data.batch import CAMERA_KEYS, check_batch
 from holo.errors import InputError
 from holo.geometry import GridSpec, inv3x3
 from holo.models.backbones import ImageBackbone, conv_bn_relu, resnet_layer
-from holo.models.config import require
 
 
 def depth_bins(start: float, stop: float, step: float) -> torch.Tensor:
@@ -192,28 +191,26 @@ def build_bev(cfg: DictConfig) -> BEVPerception:
     """The BEV perception of a config (``model.bev_input``, ``model.feature_dim``, ``model.n_classes``,
     ``model.bev_encoder``; for cameras ``model.image_backbone``, ``model.lift``, ``data.image_size``)."""
     bev_grid, _ = grids(cfg)
-    m = require(cfg, "model")
-    dim = int(require(cfg, "model.feature_dim"))
-    mode = m.get("bev_input", "camera")
+    m = cfg.model
+    dim = cfg.model.feature_dim
+    mode = m.bev_input
     if mode not in ("camera", "oracle"):
         raise InputError(f"config field 'model.bev_input' is {mode!r}, expected 'camera' or 'oracle'")
     kwargs: dict[str, Any] = {}
     if mode == "camera":
-        bb, lift = require(cfg, "model.image_backbone"), require(cfg, "model.lift")
+        bb, lift = cfg.model.image_backbone, cfg.model.lift
         kwargs = dict(
-            image_size=tuple(require(cfg, "data.image_size")),
+            image_size=tuple(cfg.data.image_size),
             backbone=bb.name,
             backbone_channels=int(bb.channels),
-            backbone_weights=bb.get("weights"),
+            backbone_weights=bb.weights,
             context_channels=int(lift.context_dim),
             depth=tuple(float(v) for v in lift.depth),
             z_range=tuple(float(v) for v in lift.z_range),
         )
-    width = int(require(cfg, "model.bev_encoder.width"))
+    width = cfg.model.bev_encoder.width
     try:
-        return BEVPerception(
-            bev_grid, dim, mode, encoder_width=width, n_classes=int(m.get("n_classes", 2)), **kwargs
-        )
+        return BEVPerception(bev_grid, dim, mode, encoder_width=width, n_classes=m.n_classes, **kwargs)
     except ValueError as exc:
         if isinstance(exc, InputError):
             raise

@@ -12,14 +12,13 @@ from __future__ import annotations
 from typing import Any
 
 import torch
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 from torch import nn
 
 from holo.config import grids
 from holo.errors import InputError
 from holo.geometry import GridSpec
 from holo.models.bev import BEVPerception, build_bev, check_inputs
-from holo.models.config import require
 from holo.models.estimator import CorrelationEstimator, stack_states
 from holo.models.holo_ca import CrossAttentionEstimator
 from holo.models.homography_head import pose_state
@@ -80,29 +79,29 @@ class HOLO(nn.Module):
 def build_model(cfg: DictConfig) -> nn.Module:
     """The model described by ``cfg`` (sections ``grid``, ``data``, ``model``)."""
     bev_grid, map_grid = grids(cfg)
-    m = require(cfg, "model")
-    name = m.get("name", "holo")
+    m = cfg.model
+    name = m.name
     if name not in MODEL_NAMES:
         raise InputError(f"config field 'model.name' is {name!r}, expected one of {list(MODEL_NAMES)}")
     if name == "template":  # non-learned exhaustive search (holo.models.template)
         return build_template(cfg, bev_grid, map_grid)
-    dim = int(require(cfg, "model.feature_dim"))
-    n_classes = int(m.get("n_classes", 2))
+    dim = cfg.model.feature_dim
+    n_classes = m.n_classes
     bev = build_bev(cfg)
     try:
-        me = require(cfg, "model.map_encoder")
+        me = cfg.model.map_encoder
         map_encoder = MapEncoder(
-            dim, n_classes, int(me.embed_dim), int(me.vgg_blocks), int(me.decoder_dim), me.get("weights")
+            dim, n_classes, int(me.embed_dim), int(me.vgg_blocks), int(me.decoder_dim), me.weights
         )
         if name == "orienternet":
             return build_orienternet(cfg, bev, map_encoder, dim, bev_grid, map_grid)
-        est = require(cfg, "model.estimator")
+        est = cfg.model.estimator
         head_kwargs = dict(
             head=est.head,
             iterations=int(est.iterations),
             decoder_width=int(est.decoder_width),
-            translation_scale_m=float(est.get("translation_scale_m", 30.0)),
-            yaw_scale_rad=float(est.get("yaw_scale_rad", 0.5)),
+            translation_scale_m=est.translation_scale_m,
+            yaw_scale_rad=est.yaw_scale_rad,
         )
         if name == "holo":
             estimator: nn.Module = CorrelationEstimator(
@@ -113,12 +112,12 @@ def build_model(cfg: DictConfig) -> nn.Module:
                 encoder_width=int(est.encoder_width),
                 radius=int(est.radius),
                 levels=int(est.levels),
-                encoder_norm=str(est.get("encoder_norm", "instance")),
-                detach_lookup=bool(est.get("detach_lookup", True)),
+                encoder_norm=est.encoder_norm,
+                detach_lookup=est.detach_lookup,
                 **head_kwargs,
             )
         else:
-            ca = require(cfg, "model.ca")
+            ca = cfg.model.ca
             estimator = CrossAttentionEstimator(
                 bev_grid,
                 map_grid,
@@ -136,9 +135,9 @@ def build_model(cfg: DictConfig) -> nn.Module:
             raise
         raise InputError(f"config: {exc}") from exc
     coarse, refine = None, None
-    if name == "holo" and OmegaConf.select(cfg, "model.coarse.enabled", default=False):
+    if name == "holo" and m.coarse.enabled:
         coarse = build_template(cfg, bev_grid, map_grid, section="model.coarse", oracle=True)
-        refine = OmegaConf.select(cfg, "model.coarse.refine_iterations", default=None)
+        refine = m.coarse.refine_iterations
         if refine is not None and not 0 <= int(refine) <= estimator.iterations:
             raise InputError(
                 f"model.coarse.refine_iterations must be in [0, {estimator.iterations}] or null, got {refine}"

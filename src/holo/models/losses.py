@@ -31,7 +31,6 @@ from torch import nn
 
 from holo.errors import InputError
 from holo.geometry import angle_diff
-from holo.models.config import require
 
 TRANSLATION_NORMS = ("squared", "euclidean")
 SEMANTIC_TERMS = ("bev", "map")
@@ -124,7 +123,7 @@ class HoloLoss(nn.Module):
 
 def build_loss(cfg: DictConfig) -> HoloLoss:
     """The loss described by the ``loss`` section of ``cfg``."""
-    c = require(cfg, "loss")
+    c = cfg.loss
     try:
         return HoloLoss(
             lambda_sem=float(c.lambda_sem),
@@ -132,10 +131,10 @@ def build_loss(cfg: DictConfig) -> HoloLoss:
             lambda_ori=float(c.lambda_ori),
             gamma=float(c.gamma),
             pos_weight=float(c.pos_weight),
-            translation_norm=str(c.get("translation_norm", "squared")),
-            semantic_terms=tuple(str(t) for t in c.get("semantic_terms", SEMANTIC_TERMS)),
-            lambda_corner=float(c.get("lambda_corner", 0.0)),
-            lambda_nll=float(c.get("lambda_nll", 100.0)),
+            translation_norm=c.translation_norm,
+            semantic_terms=tuple(c.semantic_terms),
+            lambda_corner=c.lambda_corner,
+            lambda_nll=c.lambda_nll,
         )
     except ValueError as exc:
         raise InputError(f"config: {exc}") from exc

@@ -20,7 +20,7 @@ from typing import Any
 
 import torch
 import torch.nn.functional as F
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 from torch import nn
 
 from holo.errors import InputError
@@ -122,29 +122,25 @@ def build_orienternet(
     map_grid: GridSpec,
 ) -> OrienterNet:
     """The matcher of ``cfg`` (``model.orienternet`` keys, ``data.noise_*`` for the searched range)."""
-    o = OmegaConf.select(cfg, "model.orienternet", default=None) or OmegaConf.create({})
-    noise_m = OmegaConf.select(cfg, "data.noise_m", default=None)
-    noise_deg = OmegaConf.select(cfg, "data.noise_deg", default=None)
-    if noise_m is None or noise_deg is None:
-        raise InputError("model.name=orienternet needs data.noise_m and data.noise_deg (the search range)")
+    o = cfg.model.orienternet
     try:
         volume = PoseVolume(
             bev_grid,
             map_grid,
-            float(noise_m),
-            float(noise_deg),
-            yaw_step_deg=float(o.get("yaw_step_deg", 2.0)),
-            yaw_margin_deg=float(o.get("yaw_margin_deg", 3.0)),
-            translation_margin_m=float(o.get("translation_margin_m", 3.0)),
-            yaw_chunk=int(o.get("yaw_chunk", 16)),
+            cfg.data.noise_m,
+            cfg.data.noise_deg,
+            yaw_step_deg=o.yaw_step_deg,
+            yaw_margin_deg=o.yaw_margin_deg,
+            translation_margin_m=o.translation_margin_m,
+            yaw_chunk=o.yaw_chunk,
         )
         return OrienterNet(
             bev,
             map_encoder,
             volume,
             feature_dim,
-            match_dim=int(o.get("match_dim", 8)),
-            temperature=float(o.get("temperature", 10.0)),
+            match_dim=o.match_dim,
+            temperature=o.temperature,
         )
     except (InputError, ValueError) as exc:
         raise InputError(f"model.orienternet: {exc}") from exc

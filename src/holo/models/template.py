@@ -32,6 +32,7 @@ from omegaconf import DictConfig, OmegaConf
 from torch import nn
 
 from holo.config import grids
+from holo.config.schema import ClassModelSection, SearchSection
 from holo.data.batch import check_batch
 from holo.errors import InputError
 from holo.files import read_checkpoint
@@ -70,15 +71,13 @@ class ClassModel:
             raise InputError("template class model: probs and marginal must lie in (0, 1)")
 
 
-#: Defaults fitted (``TemplateMatcher.fit_class_models``) at the true poses of every 7th training sample
-#: of the synthetic Helsinki benchmark: HD drivable area vs distance to the SD map's road centre lines,
-#: true buildings vs the SD map's buildings (which miss 10 % and carry drift and jitter).
-DEFAULT_ROAD = ClassModel(
-    bands_m=(1.0, 2.0, 3.0, 4.0, 5.0, 6.0),
-    probs=(0.99, 0.917, 0.682, 0.267, 0.079, 0.02, 0.01),
-    marginal=0.18,
-)
-DEFAULT_BUILDING = ClassModel(bands_m=(0.0, 1.0, 3.0), probs=(0.974, 0.254, 0.032, 0.069), marginal=0.358)
+def _schema_model(section: ClassModelSection) -> ClassModel:
+    return ClassModel(tuple(section.bands_m), tuple(section.probs), float(section.marginal))
+
+
+#: The schema's class models (``holo.config.schema.SearchSection``), for the Python API's defaults.
+DEFAULT_ROAD = _schema_model(SearchSection().road)
+DEFAULT_BUILDING = _schema_model(SearchSection().building)
 
 
 def _disk_dilate(mask: torch.Tensor, radius_px: float) -> torch.Tensor:
@@ -321,12 +320,10 @@ def margin_confidence(margin: torch.Tensor) -> torch.Tensor:
     return torch.where(torch.isinf(margin), torch.ones_like(margin), margin / (margin + 100.0))
 
 
-def _class_model(section: DictConfig | None, default: ClassModel) -> ClassModel | tuple[ClassModel, ...]:
+def _class_model(section: DictConfig) -> ClassModel | tuple[ClassModel, ...]:
     """A class model, or one per range ring where ``probs`` holds a row per ring (``marginal`` a list)."""
-    if section is None:
-        return default
-    bands = tuple(float(v) for v in section.get("bands_m", default.bands_m))
-    probs, marginal = section.get("probs", default.probs), section.get("marginal", default.marginal)
+    bands = tuple(float(v) for v in section.bands_m)
+    probs, marginal = section.probs, section.marginal
     if len(probs) and isinstance(probs[0], Iterable):
         if not isinstance(marginal, Iterable) or len(marginal) != len(probs):
             raise InputError("template class model: per-ring probs need one marginal per ring")
@@ -361,7 +358,7 @@ def _load_bev(path: str, bev_grid: GridSpec, image_size: tuple[int, ...]) -> nn.
     except InputError as exc:
         raise InputError(f"model.template.bev_checkpoint: {exc}") from exc
     state = ckpt["state_dict"]
-    if saved.model.get("name", "holo") == "template" or saved.model.get("bev_input", "camera") != "camera":
+    if saved.model.name == "template" or saved.model.bev_input != "camera":
         raise InputError(f"model.template.bev_checkpoint {path}: not a camera-BEV holo checkpoint")
     if grids(saved)[0] != bev_grid:
         raise InputError(
@@ -399,11 +396,11 @@ def build_template(
     ``oracle=True`` builds the search alone, for a caller that supplies the BEV probabilities to
     ``search`` (HOLO's coarse stage): no BEV source is read or loaded.
     """
-    t = OmegaConf.select(cfg, section, default=None) or OmegaConf.create({})
+    t = OmegaConf.select(cfg, section)
     bev = None
     if not oracle:
-        mode = OmegaConf.select(cfg, "model.bev_input", default="oracle")
-        ckpt = t.get("bev_checkpoint")
+        mode = cfg.model.bev_input
+        ckpt = t.bev_checkpoint
         if mode not in ("camera", "oracle"):
             raise InputError(f"config field 'model.bev_input' is {mode!r}, expected 'camera' or 'oracle'")
         if (mode == "camera") != bool(ckpt):
@@ -411,24 +408,20 @@ def build_template(
                 f"model.name=template: model.bev_input=camera needs {section}.bev_checkpoint, oracle takes none"
             )
         if ckpt:
-            image_size = tuple(int(v) for v in OmegaConf.select(cfg, "data.image_size"))
+            image_size = tuple(cfg.data.image_size)
             bev = _load_bev(str(ckpt), bev_grid, image_size)
-    noise_m = OmegaConf.select(cfg, "data.noise_m", default=None)
-    noise_deg = OmegaConf.select(cfg, "data.noise_deg", default=None)
-    if noise_m is None or noise_deg is None:
-        raise InputError("the template matcher needs data.noise_m and data.noise_deg (the search range)")
     return TemplateMatcher(
         bev_grid,
         map_grid,
-        float(noise_m),
-        float(noise_deg),
-        road=_class_model(t.get("road"), DEFAULT_ROAD),
-        building=_class_model(t.get("building"), DEFAULT_BUILDING),
-        rings_m=tuple(float(v) for v in (t.get("rings_m") or ())),
-        yaw_step_deg=float(t.get("yaw_step_deg", 1.0)),
-        yaw_margin_deg=float(t.get("yaw_margin_deg", 3.0)),
-        translation_margin_m=float(t.get("translation_margin_m", 3.0)),
-        yaw_chunk=int(t.get("yaw_chunk", 16)),
+        cfg.data.noise_m,
+        cfg.data.noise_deg,
+        road=_class_model(t.road),
+        building=_class_model(t.building),
+        rings_m=tuple(t.rings_m),
+        yaw_step_deg=t.yaw_step_deg,
+        yaw_margin_deg=t.yaw_margin_deg,
+        translation_margin_m=t.translation_margin_m,
+        yaw_chunk=t.yaw_chunk,
         bev=bev,
-        visible_m=None if t.get("visible_m") is None else float(t.get("visible_m")),
+        visible_m=t.visible_m,
     )

@@ -7,7 +7,7 @@ import math
 from pathlib import Path
 
 import torch
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 from torch.utils.data import DataLoader
 from tqdm import tqdm
 
@@ -36,7 +36,7 @@ def build_module(cfg: DictConfig, checkpoint: str | Path | None) -> HoloModule:
     """The module to evaluate: a checkpoint's, or for a weightless model (no checkpoint) the config's."""
     if checkpoint is not None:
         return load_checkpoint(checkpoint, cfg)[0]
-    name = OmegaConf.select(cfg, "model.name", default="holo")
+    name = cfg.model.name
     if name not in WEIGHTLESS_MODELS:
         raise InputError(f"model.name={name!r} has learned weights: evaluating it needs --checkpoint")
     return HoloModule(cfg).eval()

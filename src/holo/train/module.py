@@ -9,6 +9,7 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from holo.config import from_container
 from holo.errors import HoloError, InputError
 from holo.inference import confidence_from_iterates, world_poses
 from holo.metrics import IoUAccumulator, LocalizationMetrics
@@ -99,12 +100,12 @@ class HoloModule(L.LightningModule):
     def __init__(self, cfg: DictConfig | dict, model: torch.nn.Module | None = None) -> None:
         """``model``: an already built (e.g. loaded) model for ``cfg``; built from ``cfg`` otherwise."""
         super().__init__()
-        cfg = cfg if isinstance(cfg, DictConfig) else OmegaConf.create(cfg)
+        cfg = cfg if isinstance(cfg, DictConfig) else from_container(cfg, "HoloModule config")
         self.save_hyperparameters({"cfg": OmegaConf.to_container(cfg, resolve=True)})
         self.cfg = cfg
         self.model = build_model(cfg) if model is None else model
         self.loss = build_loss(cfg)
-        self.stage = str(cfg.train.get("stage", "full"))
+        self.stage = cfg.train.stage
         if self.stage not in TRAIN_STAGES:
             raise InputError(
                 f"config field 'train.stage' is {self.stage!r}, expected one of {list(TRAIN_STAGES)}"
@@ -177,15 +178,15 @@ class HoloModule(L.LightningModule):
     def configure_optimizers(self):
         t = self.cfg.train
         opt = torch.optim.AdamW(self.parameters(), lr=float(t.lr), weight_decay=float(t.weight_decay))
-        if t.get("scheduler", "onecycle") != "onecycle":
+        if t.scheduler == "constant":
             return opt
         sched = torch.optim.lr_scheduler.OneCycleLR(
             opt,
             max_lr=float(t.lr),
             total_steps=int(t.steps),
-            pct_start=max(float(t.get("pct_start", 0.05)), 2.0 / int(t.steps)),  # >= 1 warm-up step
-            anneal_strategy=str(t.get("anneal_strategy", "linear")),
+            pct_start=max(t.pct_start, 2.0 / t.steps),  # >= 1 warm-up step
+            anneal_strategy=t.anneal_strategy,
             # The authors turn momentum cycling off; cycling would vary AdamW's beta1 over the run.
-            cycle_momentum=bool(t.get("cycle_momentum", False)),
+            cycle_momentum=t.cycle_momentum,
         )
         return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}

@@ -44,10 +44,10 @@ class SaveOnSigterm(L.Callback):
 
 
 def _strategy(cfg: DictConfig, multi: bool) -> str:
-    s = str(cfg.train.get("strategy", "auto"))
+    s = cfg.train.strategy
     if s == "auto" and multi:
         s = "ddp"
-    if s == "ddp" and cfg.train.get("stage", "full") == "bev":
+    if s == "ddp" and cfg.train.stage == "bev":
         # The BEV stage leaves the map encoder and estimator without gradients, which plain DDP refuses.
         s = "ddp_find_unused_parameters_true"
     return s
@@ -55,14 +55,14 @@ def _strategy(cfg: DictConfig, multi: bool) -> str:
 
 def build_trainer(cfg: DictConfig, run_dir: Path) -> L.Trainer:
     t = cfg.train
-    devices = t.get("devices", 1)
-    num_nodes = int(t.get("num_nodes", 1))
+    devices = t.devices
+    num_nodes = t.num_nodes
     multi = num_nodes > 1 or (devices not in (1, "1", "auto") and devices != [0])
     ckpt = ModelCheckpoint(
         dirpath=run_dir / "checkpoints",
         filename="step{step:07d}",
         auto_insert_metric_name=False,
-        every_n_train_steps=int(t.get("ckpt_every", 1000)),
+        every_n_train_steps=t.ckpt_every,
         save_top_k=-1,
         save_last=True,
         # check_run_dir refuses a second training in a run dir, so an existing last.ckpt (saved by
@@ -71,28 +71,28 @@ def build_trainer(cfg: DictConfig, run_dir: Path) -> L.Trainer:
     )
     return L.Trainer(
         default_root_dir=run_dir,
-        max_steps=int(t.steps),
-        accelerator=t.get("accelerator", "auto"),
+        max_steps=t.steps,
+        accelerator=t.accelerator,
         devices=devices,
         num_nodes=num_nodes,
         strategy=_strategy(cfg, multi),
-        precision=t.get("precision", "32-true"),
-        gradient_clip_val=float(t.get("grad_clip", 1.0)),
-        accumulate_grad_batches=int(t.get("accumulate", 1)),
-        val_check_interval=int(t.get("val_every", 1000)),
+        precision=t.precision,
+        gradient_clip_val=t.grad_clip,
+        accumulate_grad_batches=t.accumulate,
+        val_check_interval=t.val_every,
         check_val_every_n_epoch=None,
-        limit_val_batches=t.get("limit_val_batches", 1.0),
-        log_every_n_steps=int(t.get("log_every", 10)),
+        limit_val_batches=t.limit_val_batches,
+        log_every_n_steps=t.log_every,
         num_sanity_val_steps=0,
         reload_dataloaders_every_n_epochs=1,
         use_distributed_sampler=False,  # EpochSampler splits by rank itself and stays resumable
-        deterministic=bool(t.get("deterministic", False)),
+        deterministic=t.deterministic,
         enable_progress_bar=True,
         callbacks=[
             ckpt,
             SaveOnSigterm(run_dir / "checkpoints" / "last.ckpt"),
             LearningRateMonitor("step"),
-            TQDMProgressBar(refresh_rate=int(t.get("log_every", 10))),
+            TQDMProgressBar(refresh_rate=t.log_every),
         ],
         logger=[
             # One log version per launch: a resumed run adds a version instead of overwriting the logs.
@@ -159,10 +159,10 @@ def load_init_weights(module: HoloModule, path: str, modules: list[str] | None =
 def train(cfg: DictConfig, run_dir: str | Path, resume: bool = False) -> Path:
     """Train (or resume from ``run_dir/checkpoints/last.ckpt``); returns the path of ``last.ckpt``."""
     run_dir = Path(run_dir)
-    if int(cfg.get("seed", 0)) < 0:
+    if cfg.seed < 0:
         raise InputError(f"seed must be >= 0, got {cfg.seed}")
-    steps = int(cfg.train.steps)
-    if steps < 1 or (cfg.train.get("scheduler", "onecycle") == "onecycle" and steps < 3):
+    steps = cfg.train.steps
+    if steps < 1 or (cfg.train.scheduler == "onecycle" and steps < 3):
         raise InputError(f"train.steps must be >= 3 with the OneCycle schedule (>= 1 without), got {steps}")
     require_dataroot(cfg.data)  # before Lightning starts: one line, not a log
     # DDP workers (launched with these set) share the run directory with the launching process.
@@ -174,16 +174,16 @@ def train(cfg: DictConfig, run_dir: str | Path, resume: bool = False) -> Path:
 
 
 def _train(cfg: DictConfig, run_dir: Path, resume: bool) -> Path:
-    if cfg.train.get("threads"):
+    if cfg.train.threads:
         # On a shared CPU, fewer intra-op threads avoid spin-waiting when cores are oversubscribed.
         torch.set_num_threads(int(cfg.train.threads))
-    L.seed_everything(int(cfg.get("seed", 0)), workers=True, verbose=False)
+    L.seed_everything(cfg.seed, workers=True, verbose=False)
     trainer = build_trainer(cfg, run_dir)
     last = run_dir / "checkpoints" / "last.ckpt"
     module = HoloModule(cfg)
-    init = cfg.train.get("init_checkpoint")
+    init = cfg.train.init_checkpoint
     if init and not (resume and last.is_file()):
-        load_init_weights(module, init, cfg.train.get("init_modules"))
+        load_init_weights(module, init, cfg.train.init_modules)
     try:
         trainer.fit(
             module, datamodule=HoloDataModule(cfg), ckpt_path=str(last) if resume and last.is_file() else None

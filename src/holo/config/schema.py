@@ -1,0 +1,265 @@
+"""The config schema: every key a holo config can hold, its type and its default, stated once.
+
+The defaults are the paper's nuScenes recipe (HOLO-paper.tex Sec. 4.2, the authors' public config via
+facts.md); a YAML in ``configs/`` states only what it changes. Keys are explained in docs/model.md
+(model, loss), docs/data.md (data) and docs/training.md (train).
+
+Values that follow another one are interpolations, resolved when a config is saved with a checkpoint
+(so a checkpoint keeps the value it was trained with): the pose head's output units follow the prior's
+range (``data.noise_m``, ``data.noise_deg``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from omegaconf import II, OmegaConf
+
+
+def _deg2rad(deg: float) -> float:
+    return math.radians(float(deg))
+
+
+OmegaConf.register_resolver("holo.deg2rad", _deg2rad, replace=True)
+
+
+@dataclass
+class GridExtent:
+    """A metric grid: extent in metres and resolution in metres per pixel."""
+
+    height_m: float = 64.0
+    width_m: float = 64.0
+    mpp: float = 0.25
+
+
+@dataclass
+class GridSection:
+    """The BEV grid (centred on the ego) and the map tile (centred on the noisy prior)."""
+
+    bev: GridExtent = field(default_factory=lambda: GridExtent(64.0, 64.0, 0.25))  # 256 x 256 px
+    map: GridExtent = field(default_factory=lambda: GridExtent(128.0, 128.0, 0.5))  # 256 x 256 px
+
+
+@dataclass
+class AugmentSection:
+    """Training-time image augmentation (the authors' data_aug_conf)."""
+
+    resize_lim: list[float] = field(default_factory=lambda: [0.877, 1.023])
+    bot_pct_lim: list[float] = field(default_factory=lambda: [0.0, 0.22])
+    rot_lim_deg: list[float] = field(default_factory=lambda: [-5.4, 5.4])
+    flip: bool = True
+
+
+@dataclass
+class DataSection:
+    dataset: str = "nuscenes"
+    dataroot: str | None = None  # must be given (config or command line) to read data
+    version: str | None = None  # null: the one v1.0-* table folder of the dataroot
+    osm_dir: str | None = None  # real nuScenes: <location>.osm.pbf files; AV2: <CITY>.osm.pbf
+    cameras: list[str] | None = None  # null: the dataset's (nuScenes CAM_* x 6, AV2 ring cameras x 7)
+    keyframe_hz: float | None = 2.0  # AV2 only: keyframe rate picked from the 20 Hz images (null: all)
+    cache_dir: str | None = None  # null: DATAROOT/holo/cache, or a user cache when it is read-only
+    train_split: str = "train"
+    val_split: str = "val"
+    image_size: list[int] = field(default_factory=lambda: [128, 352])  # H, W after resizing
+    n_cameras: int = 6
+    train_cameras: int = 5  # cameras kept per training sample (one dropped at random)
+    noise_m: float = 30.0  # prior perturbation, uniform in +-noise_m per axis
+    noise_deg: float = 30.0  # and +-noise_deg
+    bev_target: str = "hd_drivable"  # HOLO-drivable; osm_road for HOLO-road
+    road_width_m: float = 5.0  # width of OSM road bands in the osm_road target
+    sdmap_drift: str = "corrected"  # the dataset's constant SD-map drift subtracted (uncorrected: kept)
+    bev_buildings: str = "auto"  # BEV building target: truth (the synthetic world) | sdmap | auto
+    on_error: str = "raise"  # raise | skip unreadable samples
+    augment: AugmentSection = field(default_factory=AugmentSection)
+
+
+@dataclass
+class ImageBackboneSection:
+    name: str = "efficientnet-b0"  # or efficientnet-lite0
+    channels: int = 512  # width of the fused stride-16 camera feature
+    weights: str | None = None  # a local state-dict file, "packaged" (lite0 ImageNet weights), or null
+
+
+@dataclass
+class LiftSection:
+    depth: list[float] = field(
+        default_factory=lambda: [4.0, 27.0, 1.0]
+    )  # metres: start, stop, step (23 bins)
+    z_range: list[float] = field(
+        default_factory=lambda: [-10.0, 10.0]
+    )  # one vertical cell (the authors' zbound)
+    context_dim: int = 64
+
+
+@dataclass
+class BevEncoderSection:
+    width: int = 64  # ResNet-18 stem width
+
+
+@dataclass
+class MapEncoderSection:
+    embed_dim: int = 16  # N: a learnable embedding per class -> 2N input channels
+    vgg_blocks: int = 5  # VGG16 stages used
+    decoder_dim: int = 128
+    weights: str | None = None  # a local torchvision VGG16 state-dict file, or null
+
+
+@dataclass
+class EstimatorSection:
+    head: str = "homography"  # homography | pose (the paper's head ablation)
+    iterations: int = 6
+    corr_dim: int = 128  # D of F_bev and F_map
+    encoder_width: int = 64
+    radius: int = 4  # (2r+1)^2 = 81 samples per level, as IHN / HC-Net
+    levels: int = 2  # the correlation and its 2x average-pooled level
+    decoder_width: int = 128
+    translation_scale_m: float = II("data.noise_m")  # pose head only: output units
+    yaw_scale_rad: float = "${holo.deg2rad:${data.noise_deg}}"  # type: ignore[assignment]
+    encoder_norm: str = "instance"  # the correlation encoder's norm (one encoder for BEV and map)
+    detach_lookup: bool = True  # lookup coordinates carry no gradient between iterations
+
+
+@dataclass
+class CrossAttentionSection:
+    """HOLO-CA (paper appendix A): attention fusion in place of correlation."""
+
+    patch: int = 4  # 4x4 patch embedding, stride 4
+    embed_dim: int = 256
+    token_dim: int = 96  # query/key/value width
+    layers: int = 3  # self- then cross-attention, this many times
+    heads: int = 1
+    warp: bool = True  # re-warp Phi_bev by the estimate between iterations
+
+
+@dataclass
+class ClassModelSection:
+    """P(BEV class | distance to the map's class pixels): ``probs`` has one value per band and one beyond
+    them; per range ring, ``probs`` holds a row and ``marginal`` a value per ring."""
+
+    bands_m: list[float] = field(default_factory=lambda: [1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
+    probs: Any = field(default_factory=lambda: [0.99, 0.917, 0.682, 0.267, 0.079, 0.02, 0.01])
+    marginal: Any = 0.18
+
+
+def _building() -> ClassModelSection:
+    return ClassModelSection([0.0, 1.0, 3.0], [0.974, 0.254, 0.032, 0.069], 0.358)
+
+
+@dataclass
+class SearchSection:
+    """The exhaustive search of BEV class probabilities against the SD-map tile (holo.models.template).
+    The default class models were fitted at the true poses of every 7th training sample of synthetic
+    Helsinki: HD drivable area against distance to the SD map's road centre lines, true buildings
+    against the SD map's (which miss 10 % and carry drift and jitter); ``holo fit-coarse`` refits them
+    to a camera model's own BEV."""
+
+    road: ClassModelSection = field(default_factory=ClassModelSection)
+    building: ClassModelSection = field(default_factory=_building)
+    rings_m: list[float] = field(default_factory=list)  # range rings with their own class models
+    yaw_step_deg: float = 1.0
+    yaw_margin_deg: float = 3.0  # searched beyond the prior's yaw range
+    translation_margin_m: float = 3.0  # and beyond its translation range
+    yaw_chunk: int = 16  # yaws correlated at once (memory)
+    visible_m: float | None = None  # BEV pixels farther from the ego are unknown (null: all seen)
+
+
+@dataclass
+class TemplateSection(SearchSection):
+    """``model.name: template``: the search alone, on oracle BEV or a camera checkpoint's BEV."""
+
+    bev_checkpoint: str | None = None  # a camera holo checkpoint for model.bev_input=camera
+
+
+@dataclass
+class CoarseSection(SearchSection):
+    """Coarse-to-fine HOLO (holo's own): the search picks the starting pose of HOLO's iterations."""
+
+    enabled: bool = False
+    refine_iterations: int | None = None  # iterations after the search (null: all; 0: the search alone)
+
+
+@dataclass
+class OrienterNetSection:
+    """``model.name: orienternet``: learned exhaustive matching over a pose volume."""
+
+    yaw_step_deg: float = 2.0
+    yaw_margin_deg: float = 3.0
+    translation_margin_m: float = 3.0
+    yaw_chunk: int = 16
+    match_dim: int = 8
+    temperature: float = 10.0
+
+
+@dataclass
+class ModelSection:
+    name: str = "holo"  # holo | holo_ca | orienternet | template
+    bev_input: str = "camera"  # camera | oracle (ground-truth BEV masks in place of camera features)
+    feature_dim: int = 64  # C of Phi_bev and Phi_map
+    n_classes: int = 2
+    image_backbone: ImageBackboneSection = field(default_factory=ImageBackboneSection)
+    lift: LiftSection = field(default_factory=LiftSection)
+    bev_encoder: BevEncoderSection = field(default_factory=BevEncoderSection)
+    map_encoder: MapEncoderSection = field(default_factory=MapEncoderSection)
+    estimator: EstimatorSection = field(default_factory=EstimatorSection)
+    ca: CrossAttentionSection = field(default_factory=CrossAttentionSection)
+    coarse: CoarseSection = field(default_factory=CoarseSection)
+    template: TemplateSection = field(default_factory=TemplateSection)
+    orienternet: OrienterNetSection = field(default_factory=OrienterNetSection)
+
+
+@dataclass
+class LossSection:
+    lambda_sem: float = 1000.0
+    lambda_trans: float = 1.0
+    lambda_ori: float = 10.0  # on the yaw error in degrees, as the authors' loss
+    gamma: float = 0.85  # weight decay of earlier iterations
+    pos_weight: float = 2.13  # BCE positive weight
+    translation_norm: str = "squared"  # paper Eq. 9: ||t_hat - t||_2^2; or euclidean
+    semantic_terms: list[str] = field(
+        default_factory=lambda: ["bev", "map"]
+    )  # BCE terms (the paper's ablation drops map, then both)
+    lambda_corner: float = 0.0  # holo's addition: IHN's corner loss in map pixels (0: the paper's loss)
+    lambda_nll: float = 100.0  # orienternet: the pose volume's negative log-likelihood
+
+
+@dataclass
+class TrainSection:
+    batch_size: int = 16
+    steps: int = 180000
+    optimizer: str = "adamw"
+    lr: float = 3.5e-4
+    weight_decay: float = 5.0e-4
+    scheduler: str = "onecycle"  # onecycle | constant
+    pct_start: float = 0.05
+    anneal_strategy: str = "linear"
+    cycle_momentum: bool = False  # the authors turn OneCycle's momentum cycling off
+    grad_clip: float = 1.0
+    accumulate: int = 1
+    num_workers: int = 0
+    val_every: int = 1000
+    limit_val_batches: Any = 1.0  # a fraction (float) or a number of batches (int), as Lightning's
+    ckpt_every: int = 1000
+    log_every: int = 10
+    accelerator: str = "auto"
+    devices: Any = 1  # as Lightning's: a count, a list of indices or "auto"
+    num_nodes: int = 1
+    strategy: str = "auto"  # auto: DDP when several devices or nodes
+    precision: str = "32-true"
+    deterministic: bool = False
+    threads: int | None = None  # torch intra-op threads (null: torch's default)
+    init_checkpoint: str | None = None  # start from another run's weights (not its optimizer state)
+    init_modules: list[str] | None = None  # only these submodules of it (null: all)
+    stage: str = "full"  # bev: camera BEV segmentation alone (map encoder, estimator untouched)
+
+
+@dataclass
+class HoloConfig:
+    seed: int = 0
+    grid: GridSection = field(default_factory=GridSection)
+    data: DataSection = field(default_factory=DataSection)
+    model: ModelSection = field(default_factory=ModelSection)
+    loss: LossSection = field(default_factory=LossSection)
+    train: TrainSection = field(default_factory=TrainSection)

@@ -11,7 +11,6 @@ from omegaconf import DictConfig, OmegaConf
 
 from holo.config import from_container, grids
 from holo.errors import InputError
-from holo.geometry import SE2, homography_to_corners, relative_pose_to_homography
 
 #: The ONNX metadata keys ``holo.export`` writes: the experiment config (YAML) and the graph's kind.
 CONFIG_KEY, KIND_KEY = "holo_config", "holo_graph"
@@ -72,13 +71,9 @@ class OnnxModel:
                 "homography": list(hs.unbind(1)),
             }
         logits = outs[0]
-        pose, _, margin = self.search.search(torch.sigmoid(logits), batch["map"].float().cpu())
-        h = relative_pose_to_homography(SE2(pose.double()), self.bev_grid, self.map_grid).float()
-        corners = homography_to_corners(h, self.bev_grid.corners_px(device=h.device))
+        pose, score, margin = self.search.search(torch.sigmoid(logits), batch["map"].float().cpu())
         return {
-            "pose_tile": [pose],
-            "homography": [h],
-            "corners": [corners],
+            **self.search.estimate(pose, score),
             "bev_logits": logits,
             "coarse_margin": margin,
         }

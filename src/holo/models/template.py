@@ -36,8 +36,10 @@ from holo.config.schema import ClassModelSection, SearchSection
 from holo.data.batch import check_batch
 from holo.errors import InputError
 from holo.files import read_checkpoint
-from holo.geometry import SE2, GridSpec, apply_homography, homography_to_corners, relative_pose_to_homography
+from holo.geometry import GridSpec, apply_homography
 from holo.models.bev import build_bev, check_inputs
+from holo.models.estimator import stack_states
+from holo.models.homography_head import pose_state
 from holo.models.pose_volume import PoseVolume
 
 #: Clamp of probabilities before logs, so 0/1 oracle masks give finite logits.
@@ -293,19 +295,19 @@ class TemplateMatcher(PoseVolume):
         q = self.map_probabilities(map_input[:, :2])[:, 0].clamp(EPS, 1 - EPS)
         return torch.log(q) - torch.log1p(-q)
 
+    def estimate(self, pose: torch.Tensor, score: torch.Tensor) -> dict[str, list[torch.Tensor]]:
+        """A searched relative pose [B, 3] and its LLR [B] -> the model's output lists (one estimate:
+        pose, homography, corners; valid where a candidate was scored)."""
+        out = stack_states([pose_state(pose, self.bev_grid, self.map_grid)])
+        out["valid"] = [torch.isfinite(score)]
+        return out
+
     def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, Any]:
         self.check_batch(batch)
         bev_prob, bev_logits = self.bev_probabilities(batch)
         pose, best, margin = self.search(bev_prob, batch["map"])
-        rel = SE2(pose.double())
-        h = relative_pose_to_homography(rel, self.bev_grid, self.map_grid).float()
-        corners = homography_to_corners(h, self.bev_grid.corners_px(device=h.device))
-        valid = torch.isfinite(best)
         return {
-            "pose_tile": [pose],
-            "homography": [h],
-            "corners": [corners],
-            "valid": [valid],
+            **self.estimate(pose, best),
             "bev_logits": bev_logits,
             "map_logits": self.map_logits(batch["map"]),
             "score": best,

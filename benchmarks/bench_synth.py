@@ -63,7 +63,7 @@ def bench_render(name: str, src, size: tuple[int, int], samples: int) -> None:
 
 
 def bench_generate(name: str, src, size: tuple[int, int]) -> None:
-    cfg = replace(SynthConfig(scenes=1, image_size=size), drive=DriveConfig(duration_s=5.0))
+    cfg = replace(SynthConfig(scenes=1, resolution=size), drive=DriveConfig(duration_s=5.0))
     with tempfile.TemporaryDirectory() as d:
         t = time.perf_counter()
         generate(Path(d) / "ds", src.world, src.origin, src.location, cfg, progress=False)

@@ -27,7 +27,7 @@ def synth_root(tmp_path_factory) -> Path:
 
     src = procedural(3, ProceduralConfig(blocks=(3, 3)))
     cfg = SynthConfig(
-        scenes=3, seed=0, image_size=(160, 90), drive=DriveConfig(duration_s=4.0), val_fraction=0.34
+        scenes=3, seed=0, resolution=(160, 90), drive=DriveConfig(duration_s=4.0), val_fraction=0.34
     )
     out = tmp_path_factory.mktemp("synth") / "root"
     return generate(out, src.world, src.origin, src.location, cfg, world_info=src.info, progress=False)
@@ -59,7 +59,7 @@ def av2_synth(tmp_path_factory):
     cfg = SynthConfig(
         scenes=2,
         seed=0,
-        image_size=(128, 96),
+        resolution=(128, 96),
         drive=DriveConfig(duration_s=2.5),
         val_fraction=0.5,
         traffic_per_scene=1,

@@ -28,7 +28,7 @@ def real_layout(tmp_path_factory):
     cfg = SynthConfig(
         scenes=3,
         seed=1,
-        image_size=(160, 90),
+        resolution=(160, 90),
         version="v1.0-mini",
         drive=DriveConfig(duration_s=3.0),
         val_fraction=0.34,

@@ -18,7 +18,7 @@ SMALL_CITY = ProceduralConfig(blocks=(3, 3))
 
 def small_config(**kw) -> SynthConfig:
     base = SynthConfig(
-        scenes=2, seed=7, image_size=(160, 90), drive=DriveConfig(duration_s=3.0), traffic_per_scene=3
+        scenes=2, seed=7, resolution=(160, 90), drive=DriveConfig(duration_s=3.0), traffic_per_scene=3
     )
     return replace(base, **kw)
 

@@ -42,7 +42,7 @@ def test_devkit_loads_every_table_and_file(busy_dataset):
         assert set(sample["data"]) == set(CAMERA_CHANNELS)
     for sd in nusc.sample_data:
         img = cv2.imread(str(root / sd["filename"]))
-        assert img.shape == (cfg.image_size[1], cfg.image_size[0], 3)
+        assert img.shape == (cfg.resolution[1], cfg.resolution[0], 3)
         sem = cv2.imread(
             str(root / "holo" / "semantic" / sd["channel"] / f"{sd['token']}.png"), cv2.IMREAD_UNCHANGED
         )
@@ -113,7 +113,7 @@ def _camera_centre(ep, cs):
 
 def _check_points(nusc, root, cfg, pts, wanted, walls, rng, tol=0.05):
     hits = total = 0
-    w, h = cfg.image_size
+    w, h = cfg.resolution
     for sample in nusc.sample[::3]:
         for ch in CAMERA_CHANNELS:
             sd = nusc.get("sample_data", sample["data"][ch])
@@ -265,7 +265,7 @@ def test_car_annotations_match_the_renders(busy_dataset):
             tokens.append(t)
             t = nusc.get("sample_annotation", t)["next"]
         assert len(tokens) == inst["nbr_annotations"] and tokens[-1] == inst["last_annotation_token"]
-    w, h = cfg.image_size
+    w, h = cfg.resolution
     checked = on_car = 0
     for ann in nusc.sample_annotation:
         assert nusc.get("attribute", ann["attribute_tokens"][0])["name"] in (

@@ -28,7 +28,7 @@ def _tree(root) -> dict[str, str]:
 
 
 def _tiny(seed: int) -> SynthConfig:
-    return small_config(scenes=1, seed=seed, image_size=(96, 54), drive=DriveConfig(duration_s=2.0))
+    return small_config(scenes=1, seed=seed, resolution=(96, 54), drive=DriveConfig(duration_s=2.0))
 
 
 @pytest.fixture(scope="module")
@@ -156,7 +156,7 @@ def test_interrupted_run_leaves_no_dataset(tmp_path, city, monkeypatch):
 @pytest.mark.parametrize("size", [(0, 90), (160, -1)])
 def test_non_positive_image_size_is_refused(size):
     with pytest.raises(InputError, match="image size"):
-        SynthConfig(image_size=size)
+        SynthConfig(resolution=size)
 
 
 def test_cli_rejects_bad_image_size(tmp_path, capsys):
@@ -214,7 +214,7 @@ def test_cli_procedural_end_to_end(tmp_path, capsys):
     )
     assert code == 0
     meta = json.loads((out / "holo" / "meta.json").read_text())
-    assert meta["seed"] == 4 and meta["settings"]["image_size"] == [64, 36]
+    assert meta["seed"] == 4 and meta["settings"]["resolution"] == [64, 36]
     assert len(list((out / "samples" / "CAM_FRONT").glob("*.jpg"))) == 3
 
 
@@ -254,7 +254,7 @@ def test_sigterm_leaves_no_dataset(tmp_path):
 def test_val_area_keeps_train_and_val_drives_apart(tmp_path):
     src = procedural(4, SMALL_CITY)
     cfg = small_config(
-        scenes=3, seed=2, image_size=(96, 54), traffic_per_scene=0, val_area=0.4, area_gap_m=40.0
+        scenes=3, seed=2, resolution=(96, 54), traffic_per_scene=0, val_area=0.4, area_gap_m=40.0
     )
     areas = gen_mod.split_areas(src.world, cfg)
     assert areas["val"].bounds[1] - areas["train"].bounds[3] == pytest.approx(40.0)

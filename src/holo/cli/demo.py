@@ -40,7 +40,7 @@ def file_identity(path: Path) -> dict:
 
 
 def demo_dataset(
-    root: Path, scenes: int, image_size: tuple[int, int], duration_s: float, osm: Path | None = None
+    root: Path, scenes: int, resolution: tuple[int, int], duration_s: float, osm: Path | None = None
 ) -> Path:
     """The demo dataroot, generated once (same seed, settings and OSM file -> same dataset), then reused.
 
@@ -55,7 +55,7 @@ def demo_dataset(
     stamp = {
         "seed": DEMO_SEED,
         "scenes": scenes,
-        "image_size": list(image_size),
+        "resolution": list(resolution),
         "duration_s": duration_s,
         "osm": file_identity(osm),
         **DEMO_AREA,
@@ -82,7 +82,7 @@ def demo_dataset(
     cfg = SynthConfig(
         scenes=scenes,
         seed=DEMO_SEED,
-        image_size=image_size,
+        resolution=resolution,
         drive=DriveConfig(duration_s=duration_s),
         val_fraction=1.0,
         **DEMO_AREA,

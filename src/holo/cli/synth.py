@@ -11,9 +11,9 @@ from dataclasses import replace
 
 from holo.errors import HoloError, InputError
 
-#: Dataset layouts ``--format`` writes, with the default ``--image-size`` of each.
+#: Dataset layouts ``--format`` writes, with the default ``--image-size`` (width, height) of each.
 FORMATS = ("nuscenes", "av2")
-DEFAULT_IMAGE_SIZE = {"nuscenes": (800, 450), "av2": (512, 388)}
+DEFAULT_RESOLUTION = {"nuscenes": (800, 450), "av2": (512, 388)}
 #: What rendering imports beyond holo's core dependencies: the optional extra ``holo[synth]``.
 SYNTH_MODULES = ("trimesh", "embreex", "networkx")
 
@@ -135,7 +135,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = SynthConfig(
         scenes=args.scenes,
         seed=args.seed,
-        image_size=args.image_size or DEFAULT_IMAGE_SIZE[args.format],
+        resolution=args.image_size or DEFAULT_RESOLUTION[args.format],
         version=args.version,
         drive=replace(DriveConfig(), duration_s=args.duration),
         error_model=ErrorModel(

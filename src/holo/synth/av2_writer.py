@@ -163,7 +163,7 @@ def write_av2(
     ring cameras and write them as an AV2 sensor-dataset root at ``out``; the last ``n_val`` go to val/."""
     require_pyarrow()
     city = layout.city
-    cams = av2_rig(*cfg.image_size)
+    cams = av2_rig(*cfg.resolution)
     # The renderer's ego origin lies on the ground; AV2's (the written one) EGO_ORIGIN_HEIGHT_M above it.
     lift = np.array([0.0, 0.0, EGO_ORIGIN_HEIGHT_M])
     render_cams = [replace(c, translation=c.translation + lift) for c in cams]

@@ -48,7 +48,9 @@ class SynthConfig:
 
     scenes: int = 4
     seed: int = 0
-    image_size: tuple[int, int] = (800, 450)  # width, height
+    #: Width x height (px) of the rendered images: the cameras' convention (nuScenes' 1600x900), where
+    #: holo's network inputs (``data.image_size``) are height, width.
+    resolution: tuple[int, int] = (800, 450)
     version: str = "v1.0-holo"
     drive: DriveConfig = field(default_factory=DriveConfig)
     error_model: ErrorModel = field(default_factory=ErrorModel)
@@ -70,7 +72,7 @@ class SynthConfig:
     area_gap_m: float = 300.0
 
     def __post_init__(self) -> None:
-        w, h = self.image_size
+        w, h = self.resolution
         if not 0.0 <= self.val_fraction <= 1.0:
             raise InputError(f"validation fraction must be in [0, 1], got {self.val_fraction}")
         if not 0.0 <= self.val_area < 1.0:
@@ -257,7 +259,7 @@ def generate(
             f"the world must lie north-east of its origin (nuScenes map frames are non-negative), bounds {world.bounds}"
         )
     canvas = (float(np.ceil(x1w + 50.0)), float(np.ceil(y1w + 50.0)))
-    width, height = cfg.image_size
+    width, height = cfg.resolution
     cams = nuscenes_rig(width, height)
     tokens = Tokens(_scene_rng(cfg.seed, 0))
     n_val = val_scenes(cfg)

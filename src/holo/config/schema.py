@@ -54,6 +54,8 @@ class AugmentSection:
 
 @dataclass
 class DataSection:
+    """The dataset, its cameras and splits, the prior perturbation and the BEV targets (docs/data.md)."""
+
     dataset: str = "nuscenes"
     dataroot: str | None = None  # must be given (config or command line) to read data
     version: str | None = None  # null: the one v1.0-* table folder of the dataroot
@@ -78,6 +80,8 @@ class DataSection:
 
 @dataclass
 class ImageBackboneSection:
+    """The image backbone of LSS BEV perception."""
+
     name: str = "efficientnet-b0"  # or efficientnet-lite0
     channels: int = 512  # width of the fused stride-16 camera feature
     weights: str | None = None  # a local state-dict file, "packaged" (lite0 ImageNet weights), or null
@@ -85,6 +89,8 @@ class ImageBackboneSection:
 
 @dataclass
 class LiftSection:
+    """The camera frustum lifted to the BEV (LSS): depth bins and the vertical extent."""
+
     depth: list[float] = field(
         default_factory=lambda: [4.0, 27.0, 1.0]
     )  # metres: start, stop, step (23 bins)
@@ -96,11 +102,15 @@ class LiftSection:
 
 @dataclass
 class BevEncoderSection:
+    """The BEV encoder (ResNet-18 stem and stages 1-3, LSS-style upsampling)."""
+
     width: int = 64  # ResNet-18 stem width
 
 
 @dataclass
 class MapEncoderSection:
+    """The OSM map encoder: per-class embeddings into a VGG16 U-Net."""
+
     embed_dim: int = 16  # N: a learnable embedding per class -> 2N input channels
     vgg_blocks: int = 5  # VGG16 stages used
     decoder_dim: int = 128
@@ -109,6 +119,8 @@ class MapEncoderSection:
 
 @dataclass
 class EstimatorSection:
+    """HOLO's homography-guided estimator: correlation, lookup and the iterated head."""
+
     head: str = "homography"  # homography | pose (the paper's head ablation)
     iterations: int = 6
     corr_dim: int = 128  # D of F_bev and F_map
@@ -195,6 +207,8 @@ class OrienterNetSection:
 
 @dataclass
 class ModelSection:
+    """Which model (``name``) and the sizes of its parts; sections of other models are unused."""
+
     name: str = "holo"  # holo | holo_ca | orienternet | template
     bev_input: str = "camera"  # camera | oracle (ground-truth BEV masks in place of camera features)
     feature_dim: int = 64  # C of Phi_bev and Phi_map
@@ -212,6 +226,8 @@ class ModelSection:
 
 @dataclass
 class LossSection:
+    """Paper Eq. 9-10: weighted BCE on the BEV and map, gamma-weighted pose terms per iteration."""
+
     lambda_sem: float = 1000.0
     lambda_trans: float = 1.0
     lambda_ori: float = 10.0  # on the yaw error in degrees, as the authors' loss
@@ -227,6 +243,8 @@ class LossSection:
 
 @dataclass
 class TrainSection:
+    """The optimiser, schedule and Lightning trainer settings (docs/training.md)."""
+
     batch_size: int = 16
     steps: int = 180000
     optimizer: str = "adamw"
@@ -257,6 +275,8 @@ class TrainSection:
 
 @dataclass
 class HoloConfig:
+    """A whole experiment."""
+
     seed: int = 0
     grid: GridSection = field(default_factory=GridSection)
     data: DataSection = field(default_factory=DataSection)

@@ -108,9 +108,10 @@ def test_a_long_config_difference_names_the_model_first_and_counts_the_rest(orac
 
     ckpt, _ = oracle_checkpoint
     other = load_config("configs/orienternet_synth_oracle.yaml")  # another model: many keys differ
-    OmegaConf.set_struct(other, False)
-    for i in range(8):
-        other.model[f"extra{i}"] = i
+    for i, key in enumerate(("match_dim", "temperature", "yaw_step_deg", "yaw_chunk")):
+        OmegaConf.update(other, f"model.orienternet.{key}", 3 + i)
+    for i, key in enumerate(("patch", "embed_dim", "token_dim", "layers")):
+        OmegaConf.update(other, f"model.ca.{key}", 8 + i)
     with pytest.raises(
         InputError,
         match=r"another config: model\.name \(checkpoint 'holo', config 'orienternet'\), .*, and \d+ more$",

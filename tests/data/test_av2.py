@@ -301,8 +301,10 @@ def test_bad_settings_and_missing_maps_are_named(log_copy):
     root, log = log_copy
     with pytest.raises(InputError, match=r"data.cameras \['CAM_FRONT'\]"):
         AV2Adapter(root, cameras=("CAM_FRONT",))
-    bad_hz = load_config(CONFIGS / "holo_av2.yaml", [f"data.dataroot={root}", "data.keyframe_hz=fast"])
-    with pytest.raises(InputError, match=r"data.keyframe_hz must be a positive rate in Hz or null.*'fast'"):
+    with pytest.raises(InputError, match=r"config key 'data\.keyframe_hz': Value 'fast'"):
+        load_config(CONFIGS / "holo_av2.yaml", [f"data.dataroot={root}", "data.keyframe_hz=fast"])
+    bad_hz = load_config(CONFIGS / "holo_av2.yaml", [f"data.dataroot={root}", "data.keyframe_hz=-2"])
+    with pytest.raises(InputError, match=r"data.keyframe_hz must be a positive rate in Hz or null.*-2"):
         build_adapter(bad_hz.data)
     one = ["data.cameras=[ring_side_left]", "data.keyframe_hz=null"]
     adapter = build_adapter(load_config(CONFIGS / "holo_av2.yaml", [f"data.dataroot={root}", *one]).data)
@@ -424,8 +426,5 @@ def test_data_cameras_selects_nuscenes_cameras_too(synth_root):
     )
     frames = build_adapter(cfg.data).frames("val")
     assert {tuple(c.name for c in f.cameras) for f in frames} == {("CAM_BACK",)}
-    bad = load_config(
-        CONFIGS / "holo_nuscenes.yaml", [f"data.dataroot={synth_root}", "data.cameras=CAM_BACK"]
-    )
-    with pytest.raises(InputError, match=r"data\.cameras must be a list of camera names"):
-        build_adapter(bad.data)
+    with pytest.raises(InputError, match=r"config key 'data\.cameras': .*not a ListConfig"):
+        load_config(CONFIGS / "holo_nuscenes.yaml", [f"data.dataroot={synth_root}", "data.cameras=CAM_BACK"])

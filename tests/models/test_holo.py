@@ -6,6 +6,7 @@ import torch
 from efficientnet_pytorch import EfficientNet
 from model_batches import CONFIGS, load_config, make_batch
 
+from holo import config as holo_config
 from holo.config import grids
 from holo.errors import InputError
 from holo.geometry import dlt
@@ -148,7 +149,7 @@ def test_config_and_batch_errors_name_the_field():
     with pytest.raises(InputError, match=r"model\.name"):
         build_model(load_config("holo_synth_oracle.yaml", **{"model.name": "lightglue"}))
     with pytest.raises(InputError, match=r"model\.feature_dim"):
-        build_model(load_config("holo_synth_oracle.yaml", **{"model.feature_dim": None}))
+        holo_config.load_config(CONFIGS / "holo_synth_oracle.yaml", ["model.feature_dim=null"])
     with pytest.raises(InputError, match=r"grid\.bev"):
         build_model(load_config("holo_synth_oracle.yaml", **{"grid.bev.mpp": 0.3}))
     with pytest.raises(InputError, match="head"):

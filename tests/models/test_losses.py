@@ -3,8 +3,9 @@ import math
 import pytest
 import torch
 import torch.nn.functional as F
-from model_batches import load_config
+from model_batches import CONFIGS, load_config
 
+from holo import config as holo_config
 from holo.errors import InputError
 from holo.models import HoloLoss, build_loss
 
@@ -91,8 +92,8 @@ def test_build_loss_reads_the_paper_weights_and_names_missing_fields():
     loss = build_loss(load_config("holo_nuscenes.yaml"))
     assert (loss.lambda_sem, loss.lambda_trans, loss.lambda_ori, loss.gamma) == (1000.0, 1.0, 10.0, 0.85)
     assert float(loss.pos_weight) == pytest.approx(2.13)
-    with pytest.raises(InputError, match="'loss'"):
-        build_loss(load_config("holo_nuscenes.yaml", loss=None))
+    with pytest.raises(InputError, match=r"loss\.lambda_sem"):
+        holo_config.load_config(CONFIGS / "holo_nuscenes.yaml", ["loss.lambda_sem=null"])
     with pytest.raises(InputError, match="translation_norm"):
         build_loss(load_config("holo_nuscenes.yaml", **{"loss.translation_norm": "cubic"}))
 

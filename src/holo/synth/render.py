@@ -11,6 +11,7 @@ import functools
 import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -195,6 +196,16 @@ class RenderedFrame:
     car: np.ndarray
 
 
+class _Surfaces(NamedTuple):
+    """Per ray: class, car id (-1 off cars), linear albedo [n, 3], glossiness and emission [n, 3]."""
+
+    sem: np.ndarray
+    car: np.ndarray
+    albedo: np.ndarray
+    spec: np.ndarray
+    emissive: np.ndarray
+
+
 class Renderer:
     """Renders a world through a camera rig; static meshes are built once, traffic per frame."""
 
@@ -302,19 +313,32 @@ class Renderer:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Trace and shade rays (world origins ``o`` and directions ``d``): linear RGB, class and car id per ray."""
         f32 = np.float32
-        c, s = np.cos(pose[2]), np.sin(pose[2])
-        n = len(d)
         down = d[:, 2] < -1e-6
-        t_ground = np.full(n, np.inf, f32)
+        t_ground = np.full(len(d), np.inf, f32)
         t_ground[down] = -o[down, 2] / d[down, 2]
         far = np.minimum(t_ground, f32(_FAR))
         t_m, f_m, n_m = scene.hit(o, d, far)
         t = np.minimum(t_m, t_ground)
         kind = np.select([t == np.inf, t == t_ground], [0, 1], 2).astype(np.uint8)  # sky, ground, mesh
-        hit = kind > 0
-        t0 = np.where(hit, t, f32(0))
+        t0 = np.where(kind > 0, t, f32(0))
         p = o + d * t0[:, None]
+        surf = self._surfaces(p, kind, f_m, dyn_p, traffic_paint, light, ground)
+        col = self._light(d, p, t0, kind, n_m, surf, scene, pose, light)
+        return col, surf.sem, surf.car
 
+    def _surfaces(
+        self,
+        p: np.ndarray,
+        kind: np.ndarray,
+        f_m: np.ndarray,
+        dyn_p: np.ndarray,
+        traffic_paint: np.ndarray,
+        light: Lighting,
+        ground: GroundRaster,
+    ) -> _Surfaces:
+        """Class, car id and material of each ray's hit point ``p`` (``kind``: 0 sky, 1 ground, 2 mesh)."""
+        f32 = np.float32
+        n = len(p)
         sem = np.zeros(n, np.uint8)
         car = np.full(n, -1, np.int32)
         albedo = np.zeros((n, 3), f32)
@@ -374,11 +398,29 @@ class Renderer:
             spec[mask] = np.where(cabin, f32(0.7), f32(0.3))
             sem[mask] = CLASSES["car"]
             car[mask] = first_id + fi // _FACES_PER_CAR
+        return _Surfaces(sem, car, albedo, spec, emissive)
 
+    def _light(
+        self,
+        d: np.ndarray,
+        p: np.ndarray,
+        t0: np.ndarray,
+        kind: np.ndarray,
+        n_m: np.ndarray,
+        surf: _Surfaces,
+        scene: _Scene,
+        pose: np.ndarray,
+        light: Lighting,
+    ) -> np.ndarray:
+        """Linear RGB of each ray: sun (with shadow rays) and ambient light, headlights, glossy
+        reflections of the sky, emission, fog, and the sky where nothing was hit."""
+        f32 = np.float32
+        hit = kind > 0
+        albedo, spec = surf.albedo, surf.spec
         # Normals: up on the ground, the geometric normal facing the camera on meshes.
-        normal = np.zeros((n, 3), f32)
-        normal[g] = (0.0, 0.0, 1.0)
-        mi = np.flatnonzero(mesh)
+        normal = np.zeros((len(d), 3), f32)
+        normal[kind == 1] = (0.0, 0.0, 1.0)
+        mi = np.flatnonzero(kind == 2)
         nm = n_m[mi]
         nm *= (-np.sign(np.einsum("ij,ij->i", nm, d[mi])) / np.maximum(np.linalg.norm(nm, axis=1), 1e-9))[
             :, None
@@ -394,6 +436,7 @@ class Renderer:
             lam[li[scene.occluded(so, sd, 500.0)]] = 0.0
         col = albedo * (light.ambient_rgb.astype(f32) + lam[:, None] * light.sun_rgb.astype(f32))
         if light.headlights:
+            c, s = np.cos(pose[2]), np.sin(pose[2])
             lo = np.array([pose[0] + 3.5 * c, pose[1] + 3.5 * s, 0.7], f32)
             v = p - lo
             dist = np.maximum(np.linalg.norm(v, axis=1), f32(0.5))
@@ -402,12 +445,12 @@ class Renderer:
         sp = np.flatnonzero(spec > 0)
         if len(sp):  # glossy surfaces (wet road, glass) mirror the sky
             col[sp] += spec[sp, None] * f32(0.25) * self._sky(d[sp] * f32([1, 1, -1]), light)
-        col += emissive
+        col += surf.emissive
         fog = np.exp(-f32(light.fog_density) * t0)[:, None]
         col = col * fog + light.sky_horizon.astype(f32) * (1 - fog)
         sky = np.flatnonzero(~hit)
         col[sky] = self._sky(d[sky], light)
-        return col, sem, car
+        return col
 
     def _develop(
         self, colour: np.ndarray, sem: np.ndarray, car: np.ndarray, light: Lighting, rng: np.random.Generator

@@ -93,3 +93,11 @@ def test_gpu_check_script_runs_its_measurements_on_a_cpu(tmp_path):
     assert set(r["inference_fp32"]["runs"]) == {"1", "2", "6"} and "per_iteration" in r["inference_bf16"]
     t = r["train_bf16"]
     assert t["steps_per_s"] > 0 and t["samples_per_s"] == 2 * t["steps_per_s"] and t["loss_finite"]
+
+
+def test_bench_bf16_says_so(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    args = ["bench", "configs/holo_synth_oracle.yaml", "--iterations", "1", "--repeats", "1", "--warmup", "0"]
+    assert main([*args, "--bf16", "--no-flops", "--json", str(out)]) == 0
+    assert json.loads(out.read_text())["precision"] == "bf16 autocast"
+    assert "bf16 autocast" in capsys.readouterr().out

@@ -196,8 +196,8 @@ def _device_name(dev: torch.device) -> str:
 
 def format_benchmark(result: dict) -> str:
     lines = [
-        f"device: {result['device']} (torch {result['torch']}, {result['threads']} threads), "
-        f"median of {result['repeats']} runs"
+        f"device: {result['device']} (torch {result['torch']}, {result['threads']} threads"
+        f"{', ' + result['precision'] if 'precision' in result else ''}), median of {result['repeats']} runs"
     ]
     for n, run in result["runs"].items():
         g = f", {run['gflops']:.2f} GFLOPs ({run['gflops'] / 2:.2f} GMACs)" if "gflops" in run else ""
@@ -206,5 +206,5 @@ def format_benchmark(result: dict) -> str:
     if "per_iteration" in result:
         p = result["per_iteration"]
         g = f", +{p['gflops']:.3f} GFLOPs" if "gflops" in p else ""
-        lines.append(f"\none more iteration: +{p['ms']:.2f} ms{g}, {p['fps_change_pct']:+.2f} % FPS")
+        lines.append(f"\none more iteration: {p['ms']:+.2f} ms{g}, {p['fps_change_pct']:+.2f} % FPS")
     return "\n".join(lines)

@@ -18,10 +18,14 @@ def _bench(args: argparse.Namespace) -> int:
     if args.threads:
         torch.set_num_threads(args.threads)
     cfg = load_config(args.config, args.overrides)
-    result = run_benchmark(
-        cfg, sorted(set(args.iterations)), args.device, args.repeats, args.warmup, flops=not args.no_flops
-    )
+    device_type = torch.device(args.device).type
+    # bf16 autocast: on CPUs with AMX or AVX512-BF16, oneDNN runs the convolutions in bfloat16.
+    with torch.autocast(device_type, dtype=torch.bfloat16, enabled=args.bf16):
+        result = run_benchmark(
+            cfg, sorted(set(args.iterations)), args.device, args.repeats, args.warmup, flops=not args.no_flops
+        )
     result["config"] = str(args.config)
+    result["precision"] = "bf16 autocast" if args.bf16 else "fp32"
     print(format_benchmark(result))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
@@ -38,6 +42,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--warmup", type=int, default=3, help="untimed runs before timing")
     p.add_argument("--threads", type=int, help="torch CPU threads")
     p.add_argument("--no-flops", action="store_true", help="skip FLOP counting")
+    p.add_argument("--bf16", action="store_true", help="time under bfloat16 autocast (default: fp32)")
     p.add_argument("--json", help="write the numbers to this file")
     p.add_argument("overrides", nargs="*", help="config overrides key=value")
     p.set_defaults(func=_bench)

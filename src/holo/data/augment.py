@@ -15,16 +15,23 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from holo.config.schema import AugmentSection
+
 IMAGENET_MEAN = np.array([0.485, 0.456, 0.406], dtype=np.float32)
 IMAGENET_STD = np.array([0.229, 0.224, 0.225], dtype=np.float32)
 
 
+_AUGMENT = AugmentSection()
+
+
 @dataclass(frozen=True)
 class AugmentConfig:
-    resize_lim: tuple[float, float] = (0.877, 1.023)
-    bot_pct_lim: tuple[float, float] = (0.0, 0.22)
-    rot_lim_deg: tuple[float, float] = (-5.4, 5.4)
-    flip: bool = True
+    """Training-time image augmentation; defaults from the config schema (``data.augment``)."""
+
+    resize_lim: tuple[float, float] = tuple(_AUGMENT.resize_lim)
+    bot_pct_lim: tuple[float, float] = tuple(_AUGMENT.bot_pct_lim)
+    rot_lim_deg: tuple[float, float] = tuple(_AUGMENT.rot_lim_deg)
+    flip: bool = _AUGMENT.flip
 
 
 def sample_transform(

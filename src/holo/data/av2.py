@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 import shapely
 
+from holo.config.schema import DataSection
 from holo.data.dataset import image_hw
 from holo.data.frames import CameraFrame, Frame, LocationMaps
 from holo.data.nuscenes import OSM_SUFFIXES, quaternion_matrix, quaternion_yaw
@@ -72,7 +73,7 @@ _MAP_NAME = re.compile(r"log_map_archive_(?P<log>.+)____(?P<city>[A-Za-z]+)_city
 #: (the nearest image is normally within 25 ms; a dropped frame doubles that).
 MAX_CAMERA_OFFSET_NS = 75_000_000
 #: Default keyframe rate (Hz), as nuScenes' annotated samples.
-KEYFRAME_HZ = 2.0
+KEYFRAME_HZ = DataSection.keyframe_hz
 
 
 def require_pyarrow() -> None:

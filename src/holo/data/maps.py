@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import shapely
 
+from holo.config.schema import DataSection
 from holo.data.frames import DatasetAdapter, LocationMaps
 from holo.errors import InputError
 from holo.geometry import GridSpec
@@ -66,7 +67,9 @@ def polygons_as_map(polygons: list[shapely.Polygon], like: OSMMap) -> OSMMap:
 class MapProvider:
     """Builds (or loads from ``cache_dir``) the rasters of each location and cuts sample tiles."""
 
-    def __init__(self, adapter: DatasetAdapter, cache_dir: Path, road_width_m: float = 5.0) -> None:
+    def __init__(
+        self, adapter: DatasetAdapter, cache_dir: Path, road_width_m: float = DataSection.road_width_m
+    ) -> None:
         self.adapter = adapter
         self.cache_dir = Path(cache_dir)
         self.road_width_m = road_width_m

@@ -15,6 +15,7 @@ import numpy as np
 import shapely
 from scipy.spatial.transform import Rotation
 
+from holo.config.schema import DataSection
 from holo.data import synth_layout
 from holo.data.frames import CameraFrame, Frame, LocationMaps
 from holo.errors import InputError
@@ -72,7 +73,7 @@ class NuScenesAdapter:
         version: str | None = None,
         osm_dir: str | Path | None = None,
         cameras: tuple[str, ...] = CAMERAS,
-        sdmap_drift: str = "corrected",
+        sdmap_drift: str = DataSection.sdmap_drift,
     ) -> None:
         if sdmap_drift not in SDMAP_DRIFT:
             raise InputError(f"data.sdmap_drift must be one of {SDMAP_DRIFT}, got {sdmap_drift!r}")

@@ -15,6 +15,7 @@ from omegaconf import DictConfig
 from torch import nn
 
 from holo.config import grids
+from holo.config.schema import BevEncoderSection, DataSection, ImageBackboneSection, LiftSection, ModelSection
 from holo.data.batch import CAMERA_KEYS, check_batch
 from holo.errors import InputError
 from holo.geometry import GridSpec, inv3x3
@@ -139,16 +140,16 @@ class BEVPerception(nn.Module):
         self,
         grid: GridSpec,
         feature_dim: int,
-        mode: str = "camera",
-        image_size: tuple[int, int] = (128, 352),
-        backbone: str = "efficientnet-b0",
-        backbone_channels: int = 512,
-        backbone_weights: str | None = None,
-        context_channels: int = 64,
-        depth: tuple[float, float, float] = (4.0, 27.0, 1.0),
-        z_range: tuple[float, float] = (-10.0, 10.0),
-        encoder_width: int = 64,
-        n_classes: int = 2,
+        mode: str = ModelSection.bev_input,
+        image_size: tuple[int, int] = tuple(DataSection().image_size),
+        backbone: str = ImageBackboneSection.name,
+        backbone_channels: int = ImageBackboneSection.channels,
+        backbone_weights: str | None = ImageBackboneSection.weights,
+        context_channels: int = LiftSection.context_dim,
+        depth: tuple[float, float, float] = tuple(LiftSection().depth),
+        z_range: tuple[float, float] = tuple(LiftSection().z_range),
+        encoder_width: int = BevEncoderSection.width,
+        n_classes: int = ModelSection.n_classes,
     ) -> None:
         super().__init__()
         if mode not in ("camera", "oracle"):

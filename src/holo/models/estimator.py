@@ -9,9 +9,12 @@ estimate. Only the head runs per iteration, which is why the marginal cost of an
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import nn
 
+from holo.config.schema import DataSection, EstimatorSection
 from holo.geometry import GridSpec, apply_homography
 from holo.models.correlation import SiameseEncoder, correlation_pyramid, lookup
 from holo.models.homography_head import HomographyHead, PoseState, float32_region, pose_state, prior_state
@@ -39,17 +42,17 @@ class CorrelationEstimator(nn.Module):
         bev: GridSpec,
         map_grid: GridSpec,
         feature_dim: int,
-        corr_dim: int = 128,
-        encoder_width: int = 64,
-        radius: int = 4,
-        levels: int = 2,
-        iterations: int = 6,
-        decoder_width: int = 128,
-        head: str = "homography",
-        translation_scale_m: float = 30.0,
-        yaw_scale_rad: float = 0.5,
-        encoder_norm: str = "instance",
-        detach_lookup: bool = True,
+        corr_dim: int = EstimatorSection.corr_dim,
+        encoder_width: int = EstimatorSection.encoder_width,
+        radius: int = EstimatorSection.radius,
+        levels: int = EstimatorSection.levels,
+        iterations: int = EstimatorSection.iterations,
+        decoder_width: int = EstimatorSection.decoder_width,
+        head: str = EstimatorSection.head,
+        translation_scale_m: float = DataSection.noise_m,
+        yaw_scale_rad: float = math.radians(DataSection.noise_deg),
+        encoder_norm: str = EstimatorSection.encoder_norm,
+        detach_lookup: bool = EstimatorSection.detach_lookup,
     ) -> None:
         super().__init__()
         if iterations < 1:

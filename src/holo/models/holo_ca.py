@@ -19,6 +19,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from holo.config.schema import CrossAttentionSection, DataSection, EstimatorSection
 from holo.geometry import GridSpec, apply_homography, homography_to_corners, homography_to_relative_pose
 from holo.models.estimator import stack_states
 from holo.models.homography_head import HomographyHead, PoseState, float32_region, prior_state
@@ -94,17 +95,17 @@ class CrossAttentionEstimator(nn.Module):
         bev: GridSpec,
         map_grid: GridSpec,
         feature_dim: int,
-        patch: int = 4,
-        embed_dim: int = 256,
-        token_dim: int = 96,
-        layers: int = 3,
-        heads: int = 1,
-        warp: bool = True,
-        head: str = "homography",
+        patch: int = CrossAttentionSection.patch,
+        embed_dim: int = CrossAttentionSection.embed_dim,
+        token_dim: int = CrossAttentionSection.token_dim,
+        layers: int = CrossAttentionSection.layers,
+        heads: int = CrossAttentionSection.heads,
+        warp: bool = CrossAttentionSection.warp,
+        head: str = EstimatorSection.head,
         iterations: int = 1,
-        decoder_width: int = 128,
-        translation_scale_m: float = 30.0,
-        yaw_scale_rad: float = 0.5,
+        decoder_width: int = EstimatorSection.decoder_width,
+        translation_scale_m: float = DataSection.noise_m,
+        yaw_scale_rad: float = math.radians(DataSection.noise_deg),
     ) -> None:
         super().__init__()
         if iterations < 1 or (iterations > 1 and not warp):

@@ -29,6 +29,7 @@ import torch.nn.functional as F
 from omegaconf import DictConfig
 from torch import nn
 
+from holo.config.schema import LossSection
 from holo.errors import InputError
 from holo.geometry import angle_diff
 
@@ -41,15 +42,15 @@ class HoloLoss(nn.Module):
 
     def __init__(
         self,
-        lambda_sem: float = 1000.0,
-        lambda_trans: float = 1.0,
-        lambda_ori: float = 10.0,
-        gamma: float = 0.85,
-        pos_weight: float = 2.13,
-        translation_norm: str = "squared",
+        lambda_sem: float = LossSection.lambda_sem,
+        lambda_trans: float = LossSection.lambda_trans,
+        lambda_ori: float = LossSection.lambda_ori,
+        gamma: float = LossSection.gamma,
+        pos_weight: float = LossSection.pos_weight,
+        translation_norm: str = LossSection.translation_norm,
         semantic_terms: tuple[str, ...] = SEMANTIC_TERMS,
-        lambda_corner: float = 0.0,
-        lambda_nll: float = 100.0,
+        lambda_corner: float = LossSection.lambda_corner,
+        lambda_nll: float = LossSection.lambda_nll,
     ) -> None:
         super().__init__()
         unknown = set(semantic_terms) - set(SEMANTIC_TERMS)

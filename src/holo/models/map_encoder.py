@@ -12,6 +12,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from holo.config.schema import MapEncoderSection, ModelSection
 from holo.models.backbones import conv_bn_relu, load_state_dict_file
 
 #: torchvision's VGG16 ("configuration D"): channels per conv, "M" = 2x2 max pool.
@@ -45,10 +46,10 @@ class MapEncoder(nn.Module):
     def __init__(
         self,
         feature_dim: int,
-        n_classes: int = 2,
-        embed_dim: int = 16,
-        vgg_blocks: int = 5,
-        decoder_dim: int = 128,
+        n_classes: int = ModelSection.n_classes,
+        embed_dim: int = MapEncoderSection.embed_dim,
+        vgg_blocks: int = MapEncoderSection.vgg_blocks,
+        decoder_dim: int = MapEncoderSection.decoder_dim,
         weights: str | None = None,
     ) -> None:
         super().__init__()

@@ -23,6 +23,7 @@ import torch.nn.functional as F
 from omegaconf import DictConfig
 from torch import nn
 
+from holo.config.schema import OrienterNetSection
 from holo.errors import InputError
 from holo.geometry import SE2, GridSpec, homography_to_corners, relative_pose_to_homography
 from holo.models.bev import BEVPerception, check_inputs
@@ -42,8 +43,8 @@ class OrienterNet(nn.Module):
         map_encoder: MapEncoder,
         volume: PoseVolume,
         feature_dim: int,
-        match_dim: int = 8,
-        temperature: float = 10.0,
+        match_dim: int = OrienterNetSection.match_dim,
+        temperature: float = OrienterNetSection.temperature,
     ) -> None:
         super().__init__()
         if match_dim < 1 or not temperature > 0:

@@ -20,6 +20,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from holo.config.schema import SearchSection
 from holo.errors import InputError
 from holo.geometry import GridSpec
 
@@ -73,10 +74,10 @@ class PoseVolume(nn.Module):
         map_grid: GridSpec,
         noise_m: float,
         noise_deg: float,
-        yaw_step_deg: float = 1.0,
-        yaw_margin_deg: float = 3.0,
-        translation_margin_m: float = 3.0,
-        yaw_chunk: int = 16,
+        yaw_step_deg: float = SearchSection.yaw_step_deg,
+        yaw_margin_deg: float = SearchSection.yaw_margin_deg,
+        translation_margin_m: float = SearchSection.translation_margin_m,
+        yaw_chunk: int = SearchSection.yaw_chunk,
     ) -> None:
         super().__init__()
         if not yaw_step_deg > 0 or yaw_margin_deg < 0 or translation_margin_m < 0 or yaw_chunk < 1:

@@ -108,12 +108,12 @@ class TemplateMatcher(PoseVolume):
         road: ClassModel | tuple[ClassModel, ...] = DEFAULT_ROAD,
         building: ClassModel | tuple[ClassModel, ...] = DEFAULT_BUILDING,
         rings_m: tuple[float, ...] = (),
-        yaw_step_deg: float = 1.0,
-        yaw_margin_deg: float = 3.0,
-        translation_margin_m: float = 3.0,
-        yaw_chunk: int = 16,
+        yaw_step_deg: float = SearchSection.yaw_step_deg,
+        yaw_margin_deg: float = SearchSection.yaw_margin_deg,
+        translation_margin_m: float = SearchSection.translation_margin_m,
+        yaw_chunk: int = SearchSection.yaw_chunk,
         bev: nn.Module | None = None,
-        visible_m: float | None = None,
+        visible_m: float | None = SearchSection.visible_m,
     ) -> None:
         try:
             super().__init__(

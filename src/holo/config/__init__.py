@@ -45,13 +45,17 @@ def _parse_value(text: str):
         return yaml.safe_load(text) if text else None
 
 
+def _unknown_key(key: str, known: list[str], source: str = "") -> InputError:
+    near = difflib.get_close_matches(key, known, n=1)
+    hint = f"; did you mean '{near[0]}'?" if near else ""
+    return InputError(f"{source}unknown config key '{key}'{hint}")
+
+
 def _error(exc: OmegaConfBaseException, known: list[str], source: str) -> InputError:
     """An OmegaConf error as one line naming the key (and the nearest known key for an unknown one)."""
     key = getattr(exc, "full_key", None) or ""
     if isinstance(exc, ConfigKeyError):
-        near = difflib.get_close_matches(key, known, n=1)
-        hint = f"; did you mean '{near[0]}'?" if near else ""
-        return InputError(f"{source}unknown config key '{key}'{hint}")
+        return _unknown_key(key, known, source)
     if isinstance(exc, ValidationError):
         return InputError(f"{source}config key '{key}': {str(exc).splitlines()[0]}")
     return InputError(f"{source}{str(exc).splitlines()[0]}")
@@ -66,9 +70,7 @@ def apply_overrides(cfg: DictConfig, overrides: list[str] | tuple[str, ...] = ()
         key, value = item.split("=", 1)
         key = key.strip()
         if key not in known:
-            near = difflib.get_close_matches(key, known, n=1)
-            hint = f"; did you mean '{near[0]}'?" if near else ""
-            raise InputError(f"unknown config key '{key}'{hint}")
+            raise _unknown_key(key, known)
         try:
             OmegaConf.update(cfg, key, _parse_value(value), merge=True)
         except OmegaConfBaseException as exc:
@@ -118,9 +120,7 @@ def grids(cfg: DictConfig) -> tuple[GridSpec, GridSpec]:
     """(BEV grid, map grid) from ``grid.bev`` and ``grid.map`` ({height_m, width_m, mpp})."""
     out = []
     for name in ("bev", "map"):
-        g = OmegaConf.select(cfg, f"grid.{name}", throw_on_missing=False)
-        if g is None:
-            raise InputError(f"config field 'grid.{name}' is missing")
+        g = cfg.grid[name]
         try:
             out.append(GridSpec.from_extent(float(g.height_m), float(g.width_m), float(g.mpp)))
         except (ValueError, AttributeError, TypeError) as exc:

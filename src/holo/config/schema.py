@@ -38,7 +38,7 @@ class GridExtent:
 class GridSection:
     """The BEV grid (centred on the ego) and the map tile (centred on the noisy prior)."""
 
-    bev: GridExtent = field(default_factory=lambda: GridExtent(64.0, 64.0, 0.25))  # 256 x 256 px
+    bev: GridExtent = field(default_factory=GridExtent)  # 256 x 256 px
     map: GridExtent = field(default_factory=lambda: GridExtent(128.0, 128.0, 0.5))  # 256 x 256 px
 
 

@@ -59,9 +59,8 @@ def load_model(
         diff = sorted(
             (
                 k
-                for k in a.keys() | b.keys()
-                if k in b
-                and a.get(k) != b[k]
+                for k in b
+                if a.get(k) != b[k]
                 and not k.endswith(".weights")
                 and not any(k.startswith(p) for p in RUNTIME_MODEL_KEYS)
             ),

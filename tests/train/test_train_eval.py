@@ -424,3 +424,39 @@ def test_bev_stage_trains_perception_only_and_learns_it(synth_root, tmp_path):
     oracle.train.stage = "bev"
     with pytest.raises(InputError, match=r"train\.stage=bev"):
         HoloModule(oracle)
+
+
+def test_freeze_keeps_the_named_modules_fixed_while_the_rest_trains(trained, synth_root, tmp_path):
+    """train.freeze=[bev]: a matcher trained on a finished run's BEV leaves every BEV weight and batch-norm
+    statistic as it was loaded, while the map encoder learns."""
+    ckpt = trained[1] / "checkpoints" / "last.ckpt"
+    holo_state = torch.load(ckpt, weights_only=False)["state_dict"]
+    cfg_path = run_config(
+        synth_root,
+        tmp_path,
+        base="orienternet_synth_oracle.yaml",
+        steps=4,
+        val_every=4,
+        ckpt_every=4,
+        init_checkpoint=str(ckpt),
+        init_modules=["bev", "map_encoder"],
+        freeze=["bev"],
+    )
+    assert main(["train", str(cfg_path), "--run-dir", str(tmp_path / "run")]) == 0
+    state = torch.load(tmp_path / "run" / "checkpoints" / "last.ckpt", weights_only=False)["state_dict"]
+    bev = [k for k in state if k.startswith("model.bev.")]
+    assert any("running_mean" in k for k in bev)
+    for k in bev:
+        torch.testing.assert_close(state[k], holo_state[k], msg=k)
+    assert any(
+        not torch.equal(state[k], holo_state[k]) for k in state if k.startswith("model.map_encoder.")
+    )
+
+
+def test_freeze_names_a_missing_module(synth_root, tmp_path):
+    from holo.config import load_config
+    from holo.train.module import HoloModule
+
+    cfg = load_config(run_config(synth_root, tmp_path, freeze=["decoder"]))
+    with pytest.raises(InputError, match=r"train\.freeze: the model has no sub-module 'decoder'"):
+        HoloModule(cfg)

@@ -271,6 +271,7 @@ class TrainSection:
     init_checkpoint: str | None = None  # start from another run's weights (not its optimizer state)
     init_modules: list[str] | None = None  # only these submodules of it (null: all)
     stage: str = "full"  # bev: camera BEV segmentation alone (map encoder, estimator untouched)
+    freeze: list[str] = field(default_factory=list)  # sub-modules kept fixed (no gradient, eval mode)
 
 
 @dataclass

@@ -114,8 +114,26 @@ class HoloModule(L.LightningModule):
             hasattr(self.model, "bev") and getattr(self.model.bev, "mode", None) == "camera"
         ):
             raise InputError("train.stage=bev trains camera BEV perception: it needs model.bev_input=camera")
+        self.frozen = [self._submodule(name) for name in cfg.train.freeze]
+        for sub in self.frozen:
+            # Lightning does not call train() when fitting starts, so eval mode is set here as well.
+            sub.requires_grad_(False).eval()
         self.val_acc = EvalAccumulator()
         self.skipped: list[str] = []
+
+    def _submodule(self, name: str) -> torch.nn.Module:
+        try:
+            return self.model.get_submodule(name)
+        except AttributeError:
+            children = [n for n, _ in self.model.named_children()]
+            raise InputError(f"train.freeze: the model has no sub-module {name!r} (it has {children})") from None
+
+    def train(self, mode: bool = True) -> HoloModule:
+        # Frozen parts stay in eval mode: their batch-norm statistics are part of what is kept fixed.
+        super().train(mode)
+        for sub in self.frozen:
+            sub.eval()
+        return self
 
     def forward(self, batch: dict) -> dict:
         return self.model(batch)
@@ -177,7 +195,8 @@ class HoloModule(L.LightningModule):
 
     def configure_optimizers(self):
         t = self.cfg.train
-        opt = torch.optim.AdamW(self.parameters(), lr=float(t.lr), weight_decay=float(t.weight_decay))
+        params = [p for p in self.parameters() if p.requires_grad]
+        opt = torch.optim.AdamW(params, lr=float(t.lr), weight_decay=float(t.weight_decay))
         if t.scheduler == "constant":
             return opt
         sched = torch.optim.lr_scheduler.OneCycleLR(

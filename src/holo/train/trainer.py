@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import fcntl
 import os
+import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -184,6 +185,8 @@ def _train(cfg: DictConfig, run_dir: Path, resume: bool) -> Path:
     init = cfg.train.init_checkpoint
     if init and not (resume and last.is_file()):
         load_init_weights(module, init, cfg.train.init_modules)
+    if cfg.train.freeze:  # the frozen modules' eval mode is intended (HoloModule.train)
+        warnings.filterwarnings("ignore", message=r"Found \d+ module\(s\) in eval mode")
     try:
         trainer.fit(
             module, datamodule=HoloDataModule(cfg), ckpt_path=str(last) if resume and last.is_file() else None

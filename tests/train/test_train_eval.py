@@ -448,9 +448,7 @@ def test_freeze_keeps_the_named_modules_fixed_while_the_rest_trains(trained, syn
     assert any("running_mean" in k for k in bev)
     for k in bev:
         torch.testing.assert_close(state[k], holo_state[k], msg=k)
-    assert any(
-        not torch.equal(state[k], holo_state[k]) for k in state if k.startswith("model.map_encoder.")
-    )
+    assert any(not torch.equal(state[k], holo_state[k]) for k in state if k.startswith("model.map_encoder."))
 
 
 def test_freeze_names_a_missing_module(synth_root, tmp_path):

@@ -126,7 +126,9 @@ class HoloModule(L.LightningModule):
             return self.model.get_submodule(name)
         except AttributeError:
             children = [n for n, _ in self.model.named_children()]
-            raise InputError(f"train.freeze: the model has no sub-module {name!r} (it has {children})") from None
+            raise InputError(
+                f"train.freeze: the model has no sub-module {name!r} (it has {children})"
+            ) from None
 
     def train(self, mode: bool = True) -> HoloModule:
         # Frozen parts stay in eval mode: their batch-norm statistics are part of what is kept fixed.

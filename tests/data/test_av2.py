@@ -428,3 +428,34 @@ def test_data_cameras_selects_nuscenes_cameras_too(synth_root):
     assert {tuple(c.name for c in f.cameras) for f in frames} == {("CAM_BACK",)}
     with pytest.raises(InputError, match=r"config key 'data\.cameras': .*not a ListConfig"):
         load_config(CONFIGS / "holo_nuscenes.yaml", [f"data.dataroot={synth_root}", "data.cameras=CAM_BACK"])
+
+
+def test_a_synthetic_root_gets_its_drift_corrected_and_its_true_world(av2_root, tmp_path):
+    """As for synthetic nuScenes: the SD map's recorded constant drift is taken out unless
+    data.sdmap_drift=uncorrected, and the true world (error-free, never shifted) is the building target."""
+    root = tmp_path / "root"
+    shutil.copytree(av2_root, root)
+    meta_path = root / "holo" / "meta.json"
+    meta = json.loads(meta_path.read_text())
+    meta["error_model"]["drift_m"] = [1.5, -0.75]
+    meta_path.write_text(json.dumps(meta))
+    maps = AV2Adapter(root).location_maps("PIT", with_hd=False)
+    assert maps.offset_m == (-1.5, 0.75)
+    assert maps.truth_path == root / "holo" / "truth" / "PIT.osm" and maps.truth_path.is_file()
+    assert AV2Adapter(root, sdmap_drift="uncorrected").location_maps("pit", with_hd=False).offset_m == (
+        0.0,
+        0.0,
+    )
+    with pytest.raises(InputError, match=r"data\.sdmap_drift must be one of"):
+        AV2Adapter(root, sdmap_drift="yes")
+    meta_path.unlink()  # what real AV2 looks like
+    maps = AV2Adapter(root).location_maps("PIT", with_hd=False)
+    assert maps.offset_m == (0.0, 0.0) and maps.truth_path is None
+
+
+def test_the_true_world_file_lies_on_the_world(av2_synth):
+    root, world, _ = av2_synth
+    truth = read_osm(root / "holo" / "truth" / "PIT.osm", resolve_origin("PIT"), progress=False)
+    assert len(truth.buildings) == len(world.buildings) and len(truth.roads) == len(world.roads)
+    got = np.concatenate([r.coords[:, :2] for r in truth.roads])
+    np.testing.assert_allclose(got, np.concatenate([r.coords[:, :2] for r in world.roads]), atol=0.02)

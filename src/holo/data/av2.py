@@ -21,6 +21,11 @@ contributes its image nearest in time (within ``MAX_CAMERA_OFFSET_NS``). The ego
 the reference image's time (poses interpolated between their timestamps), and each camera's
 extrinsics are moved by the ego's planar motion between the two times, so that
 ``sensor2ego`` maps that camera's points into the keyframe's ego frame.
+
+Synthetic roots (``holo synth --format av2``) also hold ``holo/meta.json`` and the true world
+(``holo.data.synth_layout``): as for synthetic nuScenes, the SD map's recorded constant drift is
+subtracted (``data.sdmap_drift: corrected``) and building targets come from the true world. Real AV2
+needs no alignment (the paper) and has neither file.
 """
 
 from __future__ import annotations
@@ -36,9 +41,10 @@ import numpy as np
 import shapely
 
 from holo.config.schema import DataSection
+from holo.data import synth_layout
 from holo.data.dataset import image_hw
 from holo.data.frames import CameraFrame, Frame, LocationMaps
-from holo.data.nuscenes import OSM_SUFFIXES, quaternion_matrix, quaternion_yaw
+from holo.data.nuscenes import OSM_SUFFIXES, SDMAP_DRIFT, quaternion_matrix, quaternion_yaw
 from holo.errors import InputError
 from holo.osm.align import AV2_ORIGINS, resolve_origin
 from holo.osm.fetch import AREA_MARGIN_M, BBox
@@ -219,10 +225,17 @@ class AV2Adapter:
         osm_dir: str | Path | None = None,
         cameras: tuple[str, ...] = RING_CAMERAS,
         keyframe_hz: float | str | None = KEYFRAME_HZ,
+        sdmap_drift: str = DataSection.sdmap_drift,
     ) -> None:
         self.dataroot = Path(dataroot)
         if not self.dataroot.is_dir():
             raise InputError(f"data.dataroot {self.dataroot} is not a directory")
+        if sdmap_drift not in SDMAP_DRIFT:
+            raise InputError(f"data.sdmap_drift must be one of {SDMAP_DRIFT}, got {sdmap_drift!r}")
+        self.sdmap_drift = sdmap_drift
+        #: ``holo synth --format av2``'s sidecar (None for real AV2): the SD map's errors, the true world.
+        meta = synth_layout.read_meta(self.dataroot)
+        self.holo_meta = meta if meta is not None and meta.get("layout") == "av2" else None
         self.cameras = tuple(str(c) for c in cameras)
         unknown = [c for c in self.cameras if c not in (*RING_CAMERAS, *STEREO_CAMERAS)]
         if unknown or not self.cameras or len(set(self.cameras)) != len(self.cameras):
@@ -395,7 +408,11 @@ class AV2Adapter:
         city = location.upper()
         if city not in AV2_ORIGINS:
             raise InputError(f"unknown Argoverse 2 city '{location}'; known: {', '.join(AV2_ORIGINS)}")
-        maps = LocationMaps(osm_path=self._find_osm(city), origin=city)
+        offset, truth, meta = (0.0, 0.0), None, self.holo_meta
+        if meta is not None and meta.get("city") == city:  # synthetic: as the nuScenes adapter does
+            offset = synth_layout.drift_offset(meta, self.sdmap_drift)
+            truth = self.dataroot / meta["truth"] if meta.get("truth") else None
+        maps = LocationMaps(osm_path=self._find_osm(city), origin=city, offset_m=offset, truth_path=truth)
         if not maps.osm_path.is_file():
             raise InputError(
                 f"city '{city}' has no OSM coverage: {maps.osm_path} does not exist "

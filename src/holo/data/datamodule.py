@@ -48,6 +48,7 @@ def build_adapter(data: DictConfig) -> DatasetAdapter:
             osm_dir=data.osm_dir,
             cameras=tuple(cameras) if cameras else RING_CAMERAS,
             keyframe_hz=data.keyframe_hz,
+            sdmap_drift=data.sdmap_drift,
         )
     raise InputError(f"unknown data.dataset {data.dataset!r}; known: nuscenes, av2")
 

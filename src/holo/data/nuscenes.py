@@ -173,14 +173,10 @@ class NuScenesAdapter:
                 raise InputError(f"{self.dataroot / synth_layout.META} has no location '{location}'")
             entry = locs[location]
             lat, lon = entry["origin"][:2]
-            offset = (0.0, 0.0)
-            if self.sdmap_drift == "corrected":
-                dx, dy = (entry.get("error_model") or {}).get("drift_m", (0.0, 0.0))
-                offset = (-float(dx), -float(dy))
             maps = LocationMaps(
                 osm_path=self.dataroot / entry["sdmap"],
                 origin=f"{lat!r},{lon!r}",
-                offset_m=offset,
+                offset_m=synth_layout.drift_offset(entry, self.sdmap_drift),
                 truth_path=self.dataroot / entry["truth"] if entry.get("truth") else None,
             )
         else:

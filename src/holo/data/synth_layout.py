@@ -9,8 +9,9 @@ these names and the adapters read them back through these readers.
     DATAROOT/holo/semantic/<channel>/<token>.png per-pixel classes of every camera image
 
 The nuScenes tables, images and map expansion around them follow nuScenes' own layout. A dataset
-written for a real nuScenes location (``holo synth --nuscenes-location``) or in the Argoverse 2 layout
-has only ``meta.json`` (not read: it reads as real data).
+written for a real nuScenes location (``holo synth --nuscenes-location``) has only ``meta.json`` (not
+read: it reads as real data). One in the Argoverse 2 layout has ``meta.json`` (``layout: av2``, its
+city's SD-map errors and ``truth``) and ``truth/<CITY>.osm``; its SD map is in ``DATAROOT/osm``.
 """
 
 from __future__ import annotations
@@ -37,6 +38,15 @@ def sdmap_path(location: str) -> Path:
 def truth_path(location: str) -> Path:
     """The true world's roads and buildings of a location, relative to the dataroot."""
     return SIDECAR_DIR / "truth" / f"{location}.osm"
+
+
+def drift_offset(entry: dict, sdmap_drift: str) -> tuple[float, float]:
+    """The map offset (m) that removes the constant drift recorded in a location's (or AV2 city's)
+    ``error_model`` when ``sdmap_drift`` is ``corrected``; (0, 0) when ``uncorrected``."""
+    if sdmap_drift != "corrected":
+        return (0.0, 0.0)
+    dx, dy = (entry.get("error_model") or {}).get("drift_m", (0.0, 0.0))
+    return (-float(dx), -float(dy))
 
 
 def semantic_path(channel: str, token: str) -> Path:

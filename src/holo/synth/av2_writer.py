@@ -10,7 +10,12 @@ world back. Per drive (a "log")::
     DIR/<train|val>/<log_id>/sensors/cameras/<ring camera>/<timestamp_ns>.jpg
     DIR/<train|val>/<log_id>/map/log_map_archive_<log_id>____<CITY>_city_0.json   drivable areas
     DIR/osm/<CITY>.osm                                           the SD map (data.osm_dir)
-    DIR/holo/meta.json                                           generator, settings, errors (not read)
+    DIR/holo/truth/<CITY>.osm                                    the true world, error-free
+    DIR/holo/meta.json                                           generator, settings, SD-map errors
+
+Real AV2 has neither ``holo/`` file; ``AV2Adapter`` reads them where present, as the nuScenes adapter
+reads a synthetic dataset's: the SD map's recorded constant drift is subtracted (``data.sdmap_drift``)
+and the building target comes from the true world.
 
 What differs from real AV2: keyframes only (the drive's 2 Hz, not 20 Hz), every camera of a keyframe at
 the same timestamp, no lidar, no annotations.feather, no ground-height or raster map files, vector maps
@@ -36,7 +41,7 @@ from holo.osm.align import AV2_ORIGINS, resolve_origin
 from holo.synth.nuscenes_writer import staged_directory, write_bytes, write_json, yaw_quaternion
 from holo.synth.render import Renderer, ground_raster
 from holo.synth.rig import Camera, av2_rig
-from holo.synth.sdmap import write_sdmap
+from holo.synth.sdmap import TRUE_WORLD, write_sdmap
 from holo.synth.trajectory import Trajectory
 from holo.synth.world import World
 
@@ -215,6 +220,8 @@ def write_av2(
         errors = write_sdmap(
             world, resolve_origin(city), stage / "osm" / f"{city}.osm", cfg.error_model, _rng(cfg.seed, 3)
         )
+        truth = synth_layout.truth_path(city)
+        write_sdmap(world, resolve_origin(city), stage / truth, TRUE_WORLD, _rng(cfg.seed, 4))
         write_json(
             stage / synth_layout.META,
             {
@@ -226,6 +233,7 @@ def write_av2(
                 "city": city,
                 "origin": list(AV2_ORIGINS[city]),
                 "sdmap": f"osm/{city}.osm",
+                "truth": truth.as_posix(),
                 "error_model": errors,
                 "world": world_info or {},
                 "ego_origin_height_m": EGO_ORIGIN_HEIGHT_M,

@@ -44,7 +44,7 @@ from holo.config.schema import DataSection
 from holo.data import synth_layout
 from holo.data.dataset import image_hw
 from holo.data.frames import CameraFrame, Frame, LocationMaps
-from holo.data.nuscenes import OSM_SUFFIXES, SDMAP_DRIFT, quaternion_matrix, quaternion_yaw
+from holo.data.nuscenes import OSM_SUFFIXES, check_sdmap_drift, quaternion_matrix, quaternion_yaw
 from holo.errors import InputError
 from holo.osm.align import AV2_ORIGINS, resolve_origin
 from holo.osm.fetch import AREA_MARGIN_M, BBox
@@ -230,9 +230,7 @@ class AV2Adapter:
         self.dataroot = Path(dataroot)
         if not self.dataroot.is_dir():
             raise InputError(f"data.dataroot {self.dataroot} is not a directory")
-        if sdmap_drift not in SDMAP_DRIFT:
-            raise InputError(f"data.sdmap_drift must be one of {SDMAP_DRIFT}, got {sdmap_drift!r}")
-        self.sdmap_drift = sdmap_drift
+        self.sdmap_drift = check_sdmap_drift(sdmap_drift)
         #: ``holo synth --format av2``'s sidecar (None for real AV2): the SD map's errors, the true world.
         meta = synth_layout.read_meta(self.dataroot)
         self.holo_meta = meta if meta is not None and meta.get("layout") == "av2" else None

@@ -28,6 +28,13 @@ OSM_SUFFIXES = (".osm.pbf", ".osm", ".osm.bz2")
 SDMAP_DRIFT = ("corrected", "uncorrected")
 
 
+def check_sdmap_drift(value: str) -> str:
+    """``data.sdmap_drift`` itself, or an ``InputError`` naming the choices."""
+    if value not in SDMAP_DRIFT:
+        raise InputError(f"data.sdmap_drift must be one of {SDMAP_DRIFT}, got {value!r}")
+    return value
+
+
 def quaternion_matrix(q_wxyz) -> np.ndarray:
     """3x3 rotation of a [w, x, y, z] quaternion, or [N, 3, 3] of [N, 4] (nuScenes' order; normalised
     first, as the devkit does)."""
@@ -75,9 +82,7 @@ class NuScenesAdapter:
         cameras: tuple[str, ...] = CAMERAS,
         sdmap_drift: str = DataSection.sdmap_drift,
     ) -> None:
-        if sdmap_drift not in SDMAP_DRIFT:
-            raise InputError(f"data.sdmap_drift must be one of {SDMAP_DRIFT}, got {sdmap_drift!r}")
-        self.sdmap_drift = sdmap_drift
+        self.sdmap_drift = check_sdmap_drift(sdmap_drift)
         self.dataroot = Path(dataroot)
         if not self.dataroot.is_dir():
             raise InputError(f"data.dataroot {self.dataroot} is not a directory")

@@ -18,6 +18,16 @@ from holo.models import build_loss, build_model
 TRAIN_STAGES = ("full", "bev")  # bev: camera BEV segmentation only (a cheaper first stage)
 
 
+def submodule(model: torch.nn.Module, name: str, key: str) -> torch.nn.Module:
+    """``model``'s sub-module ``name`` (dotted for nested ones); an ``InputError`` naming the config
+    ``key`` and the model's parts when there is none."""
+    try:
+        return model.get_submodule(str(name))
+    except AttributeError:
+        children = [n for n, _ in model.named_children()]
+        raise InputError(f"{key}: the model has no sub-module {name!r} (it has {children})") from None
+
+
 class NonFiniteLossError(HoloError):
     """The loss became NaN or infinite; names the step and the samples of the batch."""
 
@@ -114,21 +124,12 @@ class HoloModule(L.LightningModule):
             hasattr(self.model, "bev") and getattr(self.model.bev, "mode", None) == "camera"
         ):
             raise InputError("train.stage=bev trains camera BEV perception: it needs model.bev_input=camera")
-        self.frozen = [self._submodule(name) for name in cfg.train.freeze]
+        self.frozen = [submodule(self.model, name, "train.freeze") for name in cfg.train.freeze]
         for sub in self.frozen:
             # Lightning does not call train() when fitting starts, so eval mode is set here as well.
             sub.requires_grad_(False).eval()
         self.val_acc = EvalAccumulator()
         self.skipped: list[str] = []
-
-    def _submodule(self, name: str) -> torch.nn.Module:
-        try:
-            return self.model.get_submodule(name)
-        except AttributeError:
-            children = [n for n, _ in self.model.named_children()]
-            raise InputError(
-                f"train.freeze: the model has no sub-module {name!r} (it has {children})"
-            ) from None
 
     def train(self, mode: bool = True) -> HoloModule:
         # Frozen parts stay in eval mode: their batch-norm statistics are part of what is kept fixed.

@@ -21,7 +21,7 @@ from omegaconf import DictConfig
 from holo.data.datamodule import HoloDataModule, require_dataroot
 from holo.errors import InputError, Interrupted
 from holo.files import atomic_path
-from holo.train.module import HoloModule
+from holo.train.module import HoloModule, submodule
 
 
 class AtomicCheckpointIO(TorchCheckpointIO):
@@ -145,9 +145,7 @@ def load_init_weights(module: HoloModule, path: str, modules: list[str] | None =
             module.load_state_dict(state)
             return
         for name in modules:
-            sub = getattr(module.model, str(name), None)
-            if not isinstance(sub, torch.nn.Module):
-                raise InputError(f"train.init_modules: the model has no sub-module {name!r}")
+            sub = submodule(module.model, name, "train.init_modules")
             prefix = f"model.{name}."
             part = {k[len(prefix) :]: v for k, v in state.items() if k.startswith(prefix)}
             if not part:
@@ -185,12 +183,15 @@ def _train(cfg: DictConfig, run_dir: Path, resume: bool) -> Path:
     init = cfg.train.init_checkpoint
     if init and not (resume and last.is_file()):
         load_init_weights(module, init, cfg.train.init_modules)
-    if cfg.train.freeze:  # the frozen modules' eval mode is intended (HoloModule.train)
-        warnings.filterwarnings("ignore", message=r"Found \d+ module\(s\) in eval mode")
     try:
-        trainer.fit(
-            module, datamodule=HoloDataModule(cfg), ckpt_path=str(last) if resume and last.is_file() else None
-        )
+        with warnings.catch_warnings():
+            if cfg.train.freeze:  # the frozen modules' eval mode is intended (HoloModule.train)
+                warnings.filterwarnings("ignore", message=r"Found \d+ module\(s\) in eval mode")
+            trainer.fit(
+                module,
+                datamodule=HoloDataModule(cfg),
+                ckpt_path=str(last) if resume and last.is_file() else None,
+            )
     except SIGTERMException as exc:
         # Lightning's SIGTERMException is a SystemExit with code 0: a killed run must not look finished.
         raise Interrupted(

@@ -31,7 +31,7 @@ def train_speed(cfg, device: torch.device, batch_size: int, steps: int, warmup: 
     torch.manual_seed(0)
     model = build_model(cfg).to(device).train()
     loss_fn = build_loss(cfg).to(device)
-    opt = torch.optim.AdamW(model.parameters(), lr=float(cfg.train.get("lr", 3.5e-4)))
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.train.lr)
     batch = synthetic_batch(cfg, device, batch_size)
     amp = torch.autocast(device.type, dtype=torch.bfloat16) if bf16 else nullcontext()
 

@@ -1,6 +1,12 @@
 import json
 
+import pytest
+import torch
+
+from holo.bench import estimate, saved_tensor_bytes, training_cost
 from holo.cli.main import main
+from holo.config import load_config
+from holo.models import build_model
 
 
 def test_bench_json_has_the_stated_keys(tmp_path, capsys):
@@ -101,3 +107,41 @@ def test_bench_bf16_says_so(tmp_path, capsys):
     assert main([*args, "--bf16", "--no-flops", "--json", str(out)]) == 0
     assert json.loads(out.read_text())["precision"] == "bf16 autocast"
     assert "bf16 autocast" in capsys.readouterr().out
+
+
+def test_saved_tensor_bytes_counts_what_autograd_keeps_for_backward():
+    lin = torch.nn.Linear(100, 300)
+    x = torch.randn(8, 100)
+    # linear keeps its input (the weight is excluded), relu its output; a view shares its storage
+    assert saved_tensor_bytes(lambda: torch.relu(lin(x)).sum(), lin.parameters()) == 4 * 8 * (100 + 300)
+    # the weight is needed only for the input's gradient
+    assert saved_tensor_bytes(lambda: lin(x).sum(), ()) == 4 * 8 * 100
+    assert saved_tensor_bytes(lambda: lin(x.requires_grad_()).sum(), ()) == 4 * (8 * 100 + 300 * 100)
+    with torch.no_grad():
+        assert saved_tensor_bytes(lambda: torch.relu(lin(x)).sum(), lin.parameters()) == 0
+
+
+def test_training_cost_splits_a_step_into_per_sample_and_fixed_parts():
+    cfg = load_config(
+        "configs/holo_synth_oracle.yaml",
+        [
+            "grid.bev.height_m=16",
+            "grid.bev.width_m=16",
+            "grid.map.height_m=32",
+            "grid.map.width_m=32",
+            "model.estimator.iterations=2",
+        ],
+    )
+    fp32, bf16 = training_cost(cfg), training_cost(cfg, bf16=True)
+    model = build_model(cfg)
+    assert fp32["params"] == sum(p.numel() for p in model.parameters())
+    assert fp32["state_bytes"] == 16 * fp32["params"]
+    assert fp32["flops_per_sample"] > 0 and fp32["activation_bytes_per_sample"] > 0
+    # the synthetic batch is the same sample repeated: both parts come out of a linear fit of two sizes
+    assert abs(fp32["flops_fixed"]) < 0.05 * fp32["flops_per_sample"]
+    assert bf16["activation_bytes_per_sample"] < 0.8 * fp32["activation_bytes_per_sample"]
+    e1, e9 = estimate(fp32, 1, 10), estimate(fp32, 9, 10)
+    assert e9["activation_gib"] - e1["activation_gib"] == pytest.approx(
+        8 * fp32["activation_bytes_per_sample"] / 2**30
+    )
+    assert e9["recipe_pflops"] == pytest.approx(10 * e9["tflops_per_step"] / 1e3)

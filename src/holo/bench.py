@@ -13,7 +13,7 @@ import os
 import platform
 import statistics
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import numpy as np
@@ -86,6 +86,82 @@ def gflops(model: torch.nn.Module, batch: dict) -> float:
     with torch.inference_mode(), counter:
         model(batch)
     return counter.get_total_flops() / 1e9
+
+
+def saved_tensor_bytes(fn: Callable[[], torch.Tensor], exclude: Iterable[torch.Tensor] = ()) -> int:
+    """Bytes of the distinct storages autograd saves for backward while ``fn`` builds its graph (the
+    activation memory a training step holds at its peak, whatever the device), less ``exclude``'s (the
+    parameters, which the model holds anyway). Runs ``fn`` once and returns before any backward."""
+    skip = {t.untyped_storage().data_ptr() for t in exclude}
+    seen: dict[int, int] = {}
+
+    def pack(t: torch.Tensor) -> torch.Tensor:
+        st = t.untyped_storage()
+        if st.data_ptr() not in skip:
+            seen[st.data_ptr()] = st.nbytes()
+        return t
+
+    with torch.autograd.graph.saved_tensors_hooks(pack, lambda t: t):
+        out = fn()
+    del out
+    return sum(seen.values())
+
+
+def training_cost(cfg: DictConfig, batch_sizes: tuple[int, int] = (1, 2), bf16: bool = False) -> dict:
+    """Device-independent cost of one training step of ``cfg`` (full loss, forward and backward): its
+    FLOPs and saved activations, measured at two batch sizes and split into a part per sample and a
+    fixed part, and the bytes of weights, gradients and AdamW's two moments (float32 master weights).
+
+    Returns ``params``, ``state_bytes``, ``flops_per_sample`` / ``flops_fixed`` and
+    ``activation_bytes_per_sample`` / ``activation_bytes_fixed``; ``estimate`` turns them into a batch's
+    memory and a recipe's FLOPs. Autocast in bfloat16 (``bf16``) is measured on the CPU, whose autocast
+    casts the same ops as CUDA's (matmuls, convolutions)."""
+    from holo.models import build_loss
+
+    torch.manual_seed(0)
+    model = build_model(cfg).train()
+    loss_fn = build_loss(cfg)
+    params = [p for p in model.parameters() if p.requires_grad]
+    amp = torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16)
+    flops, acts = [], []
+    for bs in batch_sizes:
+        batch = synthetic_batch(cfg, torch.device("cpu"), bs)
+
+        def loss(batch: dict = batch) -> torch.Tensor:
+            with amp:
+                return loss_fn(model(batch), batch)[0]
+
+        acts.append(saved_tensor_bytes(loss, params))
+        counter = FlopCounterMode(display=False)
+        with counter:
+            loss().backward()
+        model.zero_grad(set_to_none=True)
+        flops.append(counter.get_total_flops())
+    (b0, b1), n_params = batch_sizes, sum(p.numel() for p in params)
+    per = lambda v: (v[1] - v[0]) / (b1 - b0)  # noqa: E731
+    return {
+        "bf16": bf16,
+        "params": n_params,
+        "state_bytes": 4 * 4 * n_params,  # weights, gradients, AdamW's exp_avg and exp_avg_sq
+        "flops_per_sample": per(flops),
+        "flops_fixed": flops[0] - b0 * per(flops),
+        "activation_bytes_per_sample": per(acts),
+        "activation_bytes_fixed": acts[0] - b0 * per(acts),
+    }
+
+
+def estimate(cost: dict, batch_size: int, steps: int) -> dict:
+    """A batch's training memory (GiB; a lower bound of the peak: allocator slack, the framework's context
+    and backward's transient buffers come on top) and a recipe's total FLOPs, from ``training_cost``."""
+    act = cost["activation_bytes_fixed"] + batch_size * cost["activation_bytes_per_sample"]
+    flops = cost["flops_fixed"] + batch_size * cost["flops_per_sample"]
+    return {
+        "batch_size": batch_size,
+        "memory_gib": (cost["state_bytes"] + act) / 2**30,
+        "activation_gib": act / 2**30,
+        "tflops_per_step": flops / 1e12,
+        "recipe_pflops": steps * flops / 1e15,
+    }
 
 
 def stage_latency(

@@ -4,6 +4,7 @@ bad input gets one clear error, and the official ``av2`` package reads the same 
 
 import json
 import math
+import os
 import shutil
 import sys
 
@@ -356,8 +357,10 @@ def test_the_av2_config_trains_and_evaluates_on_it(av2_root, tmp_path):
 def test_the_official_av2_package_reads_it(av2_root):
     """av2's own readers (``AV2SensorDataLoader``, ``read_city_SE3_ego``, ``PinholeCamera.from_feather``,
     ``ArgoverseStaticMap``) load the synthetic logs and agree with the adapter. Skipped where ``av2`` (with
-    its import-time dependencies pandas, universal-pathlib, numba) is not installed."""
-    pytest.importorskip("av2.datasets.sensor.av2_sensor_dataloader", exc_type=ImportError)
+    its import-time dependencies pandas, universal-pathlib, numba) is not installed, except under
+    ``HOLO_REQUIRE_AV2=1`` (``make test``'s run in ``.venv-av2``), where its absence fails."""
+    if os.environ.get("HOLO_REQUIRE_AV2") != "1":
+        pytest.importorskip("av2.datasets.sensor.av2_sensor_dataloader", exc_type=ImportError)
     from av2.datasets.sensor.av2_sensor_dataloader import AV2SensorDataLoader
     from av2.map.map_api import ArgoverseStaticMap
     from av2.utils.io import read_city_SE3_ego, read_ego_SE3_sensor

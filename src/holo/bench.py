@@ -114,8 +114,8 @@ def training_cost(cfg: DictConfig, batch_sizes: tuple[int, int] = (1, 2), bf16: 
 
     Returns ``params``, ``state_bytes``, ``flops_per_sample`` / ``flops_fixed`` and
     ``activation_bytes_per_sample`` / ``activation_bytes_fixed``; ``estimate`` turns them into a batch's
-    memory and a recipe's FLOPs. Autocast in bfloat16 (``bf16``) is measured on the CPU, whose autocast
-    casts the same ops as CUDA's (matmuls, convolutions)."""
+    memory and a recipe's FLOPs. Autocast in bfloat16 (``bf16``) is measured on the CPU; its autocast casts
+    matmuls and convolutions to 16 bits as CUDA's does."""
     from holo.models import build_loss
 
     torch.manual_seed(0)

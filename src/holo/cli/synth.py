@@ -74,6 +74,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--drop-roads", type=float, default=0.05, help="fraction of roads missing from the SD map")
     p.add_argument("--drop-buildings", type=float, default=0.1, help="fraction of buildings missing")
     p.add_argument(
+        "--val-fraction",
+        type=float,
+        default=0.25,
+        help="fraction of the scenes that are validation drives (default 0.25; at least one of each split "
+        "unless 1)",
+    )
+    p.add_argument(
         "--val-area",
         type=float,
         default=0.0,
@@ -146,6 +153,7 @@ def run(args: argparse.Namespace) -> int:
         ),
         traffic_per_scene=args.traffic,
         conditions=tuple(c.strip() for c in args.conditions.split(",") if c.strip()),
+        val_fraction=args.val_fraction,
         val_area=args.val_area,
         area_gap_m=args.area_gap,
         nuscenes_location=args.nuscenes_location,

@@ -65,6 +65,9 @@ class DataSection:
     cache_dir: str | None = None  # null: DATAROOT/holo/cache, or a user cache when it is read-only
     train_split: str = "train"
     val_split: str = "val"
+    # More dataroots of the same dataset kind whose training splits join data.dataroot's (synthetic
+    # drives rendered with other seeds in the same training area); their other splits are not read.
+    extra_train_roots: list[str] = field(default_factory=list)
     image_size: list[int] = field(default_factory=lambda: [128, 352])  # H, W after resizing
     n_cameras: int = 6
     train_cameras: int = 5  # cameras kept per training sample (one dropped at random)

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import lightning as L
 import torch
-from omegaconf import DictConfig
-from torch.utils.data import DataLoader
+from omegaconf import DictConfig, OmegaConf
+from torch.utils.data import ConcatDataset, DataLoader
 
 from holo.config import grids
 from holo.data.augment import AugmentConfig
@@ -105,6 +105,47 @@ def build_dataset(
     return LocalizationDataset(adapter, split, sample_config(cfg.data, cfg.seed), bev, map_grid, maps, train)
 
 
+class TrainingSet(ConcatDataset):
+    """The training split of ``data.dataroot`` followed by those of ``data.extra_train_roots``."""
+
+    datasets: list[LocalizationDataset]
+
+    def set_epoch(self, epoch: int) -> None:
+        for ds in self.datasets:
+            ds.set_epoch(epoch)
+
+    @property
+    def maps(self) -> MapProvider:
+        """The first dataroot's maps (validation reads that dataroot)."""
+        return self.datasets[0].maps
+
+
+#: Seed offset of the k-th extra training root: its samples draw priors and augmentations of their own
+#: instead of repeating those of the same index in the first root.
+EXTRA_ROOT_SEED_STEP = 1_000_003
+
+
+def build_training_set(
+    cfg: DictConfig, adapter: DatasetAdapter | None = None
+) -> LocalizationDataset | TrainingSet:
+    """The training split of ``data.dataroot``, with those of ``data.extra_train_roots`` appended."""
+    data = cfg.data
+    first = build_dataset(cfg, data.train_split, True, adapter)
+    if not data.extra_train_roots:
+        return first
+    parts = [first]
+    for k, root in enumerate(data.extra_train_roots, 1):
+        if not Path(root).is_dir():
+            raise InputError(f"data.extra_train_roots[{k - 1}]: {root} is not a directory")
+        if Path(root).resolve() == Path(data.dataroot).resolve():
+            raise InputError(f"data.extra_train_roots[{k - 1}]: {root} is data.dataroot itself")
+        other = OmegaConf.merge(
+            cfg, {"data": {"dataroot": str(root)}, "seed": int(cfg.seed) + k * EXTRA_ROOT_SEED_STEP}
+        )
+        parts.append(build_dataset(other, data.train_split, True))
+    return TrainingSet(parts)
+
+
 def _ignore_sigterm(worker_id: int) -> None:
     """Loader workers ignore SIGTERM: a batch scheduler signals the whole process group, and a worker
     that died of it would crash the training before it saves ``last.ckpt`` (the main process stops
@@ -118,7 +159,7 @@ class HoloDataModule(L.LightningDataModule):
     def __init__(self, cfg: DictConfig) -> None:
         super().__init__()
         self.cfg = cfg
-        self.train_set: LocalizationDataset | None = None
+        self.train_set: LocalizationDataset | TrainingSet | None = None
         self.val_set: LocalizationDataset | None = None
 
     def setup(self, stage: str | None = None) -> None:
@@ -126,12 +167,12 @@ class HoloDataModule(L.LightningDataModule):
         adapter = build_adapter(data)
         maps = None
         if stage in (None, "fit") and self.train_set is None:
-            self.train_set = build_dataset(self.cfg, data.train_split, True, adapter)
+            self.train_set = build_training_set(self.cfg, adapter)
             maps = self.train_set.maps
         if self.val_set is None:
             self.val_set = build_dataset(self.cfg, data.val_split, False, adapter, maps)
 
-    def _loader(self, ds: LocalizationDataset, shuffle: bool, epoch: int = 0) -> DataLoader:
+    def _loader(self, ds: LocalizationDataset | TrainingSet, shuffle: bool, epoch: int = 0) -> DataLoader:
         t = self.cfg.train
         workers = t.num_workers
         sampler = EpochSampler(len(ds), self.cfg.seed, epoch, shuffle=shuffle)

@@ -1,5 +1,6 @@
 """data.extra_train_roots: training splits of several dataroots read as one training set."""
 
+import json
 import shutil
 
 import pytest
@@ -41,3 +42,23 @@ def test_extra_root_errors_name_the_entry(synth_root, tmp_path, which):
     root = tmp_path / "nowhere" if which == "missing" else synth_root
     with pytest.raises(InputError, match=r"data.extra_train_roots\[0\]"):
         _module(synth_root, [root])
+
+
+def test_extra_root_must_share_a_held_out_datasets_training_area(synth_root, tmp_path):
+    base, extra = tmp_path / "base", tmp_path / "extra"
+    for p in (base, extra):
+        shutil.copytree(synth_root, p, ignore=shutil.ignore_patterns("cache"))
+
+    def set_areas(root, train):
+        meta = json.loads((root / "holo" / "meta.json").read_text())
+        meta["areas"] = {"train": train, "val": [0.0, 500.0, 300.0, 800.0]}
+        (root / "holo" / "meta.json").write_text(json.dumps(meta))
+
+    set_areas(base, [0.0, 0.0, 300.0, 200.0])
+    with pytest.raises(InputError, match=r"extra_train_roots\[0\].*training area None"):
+        _module(base, [extra])  # drawn anywhere: its drives may cross the validation area
+    set_areas(extra, [0.0, 0.0, 300.0, 400.0])
+    with pytest.raises(InputError, match="same --val-area"):
+        _module(base, [extra])
+    set_areas(extra, [0.0, 0.0, 300.0, 200.0])
+    assert len(_module(base, [extra]).train_set.datasets) == 2

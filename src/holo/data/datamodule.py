@@ -125,6 +125,27 @@ class TrainingSet(ConcatDataset):
 EXTRA_ROOT_SEED_STEP = 1_000_003
 
 
+def _check_training_area(base: Path, extra: Path, k: int) -> None:
+    """A synthetic dataroot with a held-out validation area (``holo synth --val-area``) takes extra
+    training drives only from its own training area: others could drive through its validation area."""
+    from holo.data.synth_layout import read_meta
+
+    held_out = ((read_meta(base) or {}).get("areas") or {}).get("train")
+    if held_out is None:
+        return
+    theirs = ((read_meta(extra) or {}).get("areas") or {}).get("train")
+    if (
+        theirs is None
+        or len(theirs) != 4
+        or any(abs(a - b) > 1e-6 for a, b in zip(theirs, held_out, strict=True))
+    ):
+        raise InputError(
+            f"data.extra_train_roots[{k}]: {extra} has training area {theirs}, data.dataroot {base} has "
+            f"{held_out}: render it with the same --val-area and --area-gap, so that no drive enters "
+            "the validation area"
+        )
+
+
 def build_training_set(
     cfg: DictConfig, adapter: DatasetAdapter | None = None
 ) -> LocalizationDataset | TrainingSet:
@@ -139,6 +160,7 @@ def build_training_set(
             raise InputError(f"data.extra_train_roots[{k - 1}]: {root} is not a directory")
         if Path(root).resolve() == Path(data.dataroot).resolve():
             raise InputError(f"data.extra_train_roots[{k - 1}]: {root} is data.dataroot itself")
+        _check_training_area(Path(data.dataroot), Path(root), k - 1)
         other = OmegaConf.merge(
             cfg, {"data": {"dataroot": str(root)}, "seed": int(cfg.seed) + k * EXTRA_ROOT_SEED_STEP}
         )

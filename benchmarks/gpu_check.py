@@ -22,6 +22,7 @@ from omegaconf import OmegaConf
 from holo.bench import format_benchmark, run_benchmark, synthetic_batch
 from holo.config import load_config
 from holo.models import build_loss, build_model
+from holo.train.evaluate import write_json
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -91,8 +92,7 @@ def main(argv: list[str] | None = None) -> dict:
     result["train_bf16"] = train_speed(cfg, dev, bs, steps, warmup, bf16=True)
     print(f"== training (bf16 autocast): {json.dumps(result['train_bf16'])}", flush=True)
     if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(json.dumps(result, indent=2))
+        write_json(result, args.out)
     return result
 
 

@@ -12,11 +12,11 @@ measures the real peak where a GPU is at hand.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 from holo.bench import estimate, training_cost
 from holo.config import load_config
+from holo.train.evaluate import write_json
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -51,8 +51,7 @@ def main(argv: list[str] | None = None) -> dict:
             flush=True,
         )
     if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(json.dumps(result, indent=2))
+        write_json(result, args.out)
     return result
 
 

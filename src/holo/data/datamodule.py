@@ -120,7 +120,7 @@ class TrainingSet(ConcatDataset):
         return self.datasets[0].maps
 
 
-#: Seed offset of the k-th extra training root: its samples draw priors and augmentations of their own
+#: Seed offset of each further training root: its samples draw priors and augmentations of their own
 #: instead of repeating those of the same index in the first root.
 EXTRA_ROOT_SEED_STEP = 1_000_003
 
@@ -136,7 +136,7 @@ def _check_training_area(base: Path, extra: Path, k: int) -> None:
     theirs = ((read_meta(extra) or {}).get("areas") or {}).get("train")
     if (
         theirs is None
-        or len(theirs) != 4
+        or len(theirs) != len(held_out)
         or any(abs(a - b) > 1e-6 for a, b in zip(theirs, held_out, strict=True))
     ):
         raise InputError(
@@ -155,15 +155,14 @@ def build_training_set(
     if not data.extra_train_roots:
         return first
     parts = [first]
-    for k, root in enumerate(data.extra_train_roots, 1):
+    for k, root in enumerate(data.extra_train_roots):
         if not Path(root).is_dir():
-            raise InputError(f"data.extra_train_roots[{k - 1}]: {root} is not a directory")
+            raise InputError(f"data.extra_train_roots[{k}]: {root} is not a directory")
         if Path(root).resolve() == Path(data.dataroot).resolve():
-            raise InputError(f"data.extra_train_roots[{k - 1}]: {root} is data.dataroot itself")
-        _check_training_area(Path(data.dataroot), Path(root), k - 1)
-        other = OmegaConf.merge(
-            cfg, {"data": {"dataroot": str(root)}, "seed": int(cfg.seed) + k * EXTRA_ROOT_SEED_STEP}
-        )
+            raise InputError(f"data.extra_train_roots[{k}]: {root} is data.dataroot itself")
+        _check_training_area(Path(data.dataroot), Path(root), k)
+        seed = int(cfg.seed) + (k + 1) * EXTRA_ROOT_SEED_STEP
+        other = OmegaConf.merge(cfg, {"data": {"dataroot": str(root)}, "seed": seed})
         parts.append(build_dataset(other, data.train_split, True))
     return TrainingSet(parts)
 

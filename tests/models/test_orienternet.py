@@ -8,8 +8,8 @@ from model_batches import load_config, make_batch
 
 from holo.config import grids
 from holo.models import build_loss, build_model
-from holo.models.orienternet import peak_probability, volume_nll
-from holo.models.pose_volume import PoseVolume
+from holo.models.orienternet import peak_probability
+from holo.models.pose_volume import PoseVolume, volume_nll
 
 #: A small search range keeps the volume (and these tests) cheap.
 SMALL = {"data.noise_m": 10.0, "data.noise_deg": 10.0}

@@ -292,3 +292,45 @@ def test_visible_range_ignores_the_bev_beyond_it():
     assert not torch.allclose(a[fin], c[fin], rtol=1e-3)
     with pytest.raises(InputError, match="visible_m"):
         TemplateMatcher(bev, map_grid, 30.0, 30.0, visible_m=0.0)
+
+
+def test_posterior_nll_is_the_true_cells_log_softmax_and_its_gradient_finds_the_pose():
+    """``posterior_nll`` (train.stage=search) is -log softmax(LLR / T) at the true pose's cell; a BEV
+    learned by descending it alone, from one that shows another pose, makes the search find the truth."""
+    bev, map_grid = GridSpec(64, 64, 0.5), GridSpec(96, 96, 1.0)
+    matcher = TemplateMatcher(bev, map_grid, 10.0, 10.0, yaw_step_deg=2.0, **EXACT)
+    poses = [(4.3, -6.6, 0.11), (-7.2, 2.7, -0.13)]
+    world = World(2, extent_m=50.0)
+    batch = _batch(world, bev, map_grid, poses)
+    q = matcher.map_probabilities(batch["map"][:, :2])
+    temperature = 7.0
+    log_post = torch.log_softmax((matcher.scores(batch["bev_target"], q) / temperature).flatten(1), 1)
+    idx, inside = matcher.cell_of(batch["pose_gt_tile"].double())
+    assert inside.all()
+    expected = -log_post.gather(1, idx[:, None]).mean()
+    got = matcher.posterior_nll(batch["bev_target"], batch["map"], batch["pose_gt_tile"], temperature)
+    torch.testing.assert_close(got, expected)
+
+    # Start from the BEV of poses 5 m and 0.1 rad away: the search is fooled, then learns the truth.
+    wrong = torch.stack(
+        [
+            world.bev(
+                bev, torch.tensor(p, dtype=torch.float64) + torch.tensor([5.0, 0.0, 0.1], dtype=torch.float64)
+            )
+            for p in poses
+        ]
+    )
+    logits = (wrong.float() * 6 - 3).requires_grad_(True)
+    found = lambda: matcher(dict(batch, bev_target=torch.sigmoid(logits.detach())))["pose_tile"][0]  # noqa: E731
+    assert (found()[:, :2] - batch["pose_gt_tile"][:, :2]).norm(dim=-1).min() > 3.0
+    opt = torch.optim.Adam([logits], lr=0.3)
+    for _ in range(40):
+        opt.zero_grad()
+        loss = matcher.posterior_nll(torch.sigmoid(logits), batch["map"], batch["pose_gt_tile"], temperature)
+        assert torch.isfinite(loss)
+        loss.backward()
+        assert torch.isfinite(logits.grad).all()
+        opt.step()
+    _check_found({"pose_tile": [found()]}, batch["pose_gt_tile"], map_grid, 2.0)
+    with pytest.raises(InputError, match="search_temperature"):
+        matcher.posterior_nll(batch["bev_target"], batch["map"], batch["pose_gt_tile"], 0.0)

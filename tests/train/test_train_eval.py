@@ -426,6 +426,59 @@ def test_bev_stage_trains_perception_only_and_learns_it(synth_root, tmp_path):
         HoloModule(oracle)
 
 
+def test_search_stage_teaches_the_bev_to_localize_through_the_search(synth_root):
+    """train.stage=search with the BCE weighted 0: the search posterior's NLL alone takes an untrained
+    camera BEV from estimates ~45 m off to within two map cells (2 m) and 1.5° on the batch it fits
+    (eval mode); only the BEV moves."""
+    from holo.data.datamodule import HoloDataModule
+    from holo.train.module import HoloModule
+
+    cfg = synth_config(synth_root)
+    OmegaConf.set_struct(cfg, False)
+    cfg.train.update({**TRAIN, "batch_size": 2, "stage": "search"})
+    cfg.loss.update({"lambda_sem": 0.0, "lambda_search": 1.0, "search_temperature": 5.0})
+    OmegaConf.update(cfg, "model.coarse", {"enabled": True, "refine_iterations": 0}, merge=True)
+    fixed = {"resize_lim": [1.0, 1.0], "bot_pct_lim": [0.0, 0.0], "rot_lim_deg": [0.0, 0.0], "flip": False}
+    OmegaConf.update(cfg, "data.augment", fixed, merge=True)
+    OmegaConf.set_struct(cfg, True)
+    torch.manual_seed(0)
+    module = HoloModule(cfg)
+    dm = HoloDataModule(cfg)
+    dm.setup("fit")
+    batch = next(iter(dm.train_dataloader()))
+    before = {k: v.clone() for k, v in module.model.state_dict().items()}
+
+    def errors() -> tuple[torch.Tensor, torch.Tensor]:
+        module.eval()
+        with torch.no_grad():
+            pose = module.model(batch)["pose_tile"][-1]
+        module.train()
+        gt = batch["pose_gt_tile"]
+        return (pose[:, :2] - gt[:, :2]).norm(dim=-1), torch.rad2deg((pose[:, 2] - gt[:, 2]).abs())
+
+    start, _ = errors()
+    opt = torch.optim.Adam(module.model.bev.parameters(), lr=3e-3)
+    for _ in range(80):
+        opt.zero_grad()
+        module.training_step(batch, 0).backward()
+        opt.step()
+    pos, yaw = errors()
+    assert start.min() > 10.0 and pos.max() < 2.0 and yaw.max() < 1.5, (start, pos, yaw)
+    after = module.model.state_dict()
+    changed = {k.split(".")[0] for k in after if not torch.equal(after[k], before[k])}
+    assert changed == {"bev"}
+
+    no_search = synth_config(synth_root)
+    OmegaConf.set_struct(no_search, False)
+    no_search.train.stage = "search"
+    with pytest.raises(InputError, match=r"model\.coarse\.enabled"):
+        HoloModule(no_search)
+    OmegaConf.update(no_search, "model.coarse.enabled", True)
+    no_search.loss.search_temperature = 0.0
+    with pytest.raises(InputError, match="search_temperature"):
+        HoloModule(no_search)
+
+
 def test_freeze_keeps_the_named_modules_fixed_while_the_rest_trains(trained, synth_root, tmp_path):
     """train.freeze=[bev]: a matcher trained on a finished run's BEV leaves every BEV weight and batch-norm
     statistic as it was loaded, while the map encoder learns."""

@@ -242,6 +242,9 @@ class LossSection:
     )  # BCE terms (the paper's ablation drops map, then both)
     lambda_corner: float = 0.0  # holo's addition: IHN's corner loss in map pixels (0: the paper's loss)
     lambda_nll: float = 100.0  # orienternet: the pose volume's negative log-likelihood
+    # train.stage=search: the camera BEV trained through the exhaustive search (holo's addition)
+    lambda_search: float = 30.0  # weight of the search posterior's NLL of the true pose
+    search_temperature: float = 30.0  # posterior softmax(LLR / T): T near calibration on training data
 
 
 @dataclass
@@ -273,7 +276,7 @@ class TrainSection:
     threads: int | None = None  # torch intra-op threads (null: torch's default)
     init_checkpoint: str | None = None  # start from another run's weights (not its optimizer state)
     init_modules: list[str] | None = None  # only these submodules of it (null: all)
-    stage: str = "full"  # bev: camera BEV segmentation alone (map encoder, estimator untouched)
+    stage: str = "full"  # bev: camera BEV segmentation alone; search: that plus the search's pose NLL
     freeze: list[str] = field(default_factory=list)  # sub-modules kept fixed (no gradient, eval mode)
 
 

@@ -28,7 +28,7 @@ from holo.errors import InputError
 from holo.geometry import SE2, GridSpec, homography_to_corners, relative_pose_to_homography
 from holo.models.bev import BEVPerception, check_inputs
 from holo.models.map_encoder import MapEncoder
-from holo.models.pose_volume import PoseVolume
+from holo.models.pose_volume import PoseVolume, volume_nll
 
 #: Radius (map cells) of the neighbourhood of the best candidate whose probability is the confidence.
 CONFIDENCE_RADIUS_PX = 3
@@ -104,14 +104,6 @@ def peak_probability(log_volume: torch.Tensor, radius_px: int) -> torch.Tensor:
     sv = torch.arange(ns, device=p.device)
     near = (sv[None, :, None] - i[:, None, None]) ** 2 + (sv[None, None, :] - j[:, None, None]) ** 2
     return (p * (near <= radius_px**2)).flatten(1).sum(1)
-
-
-def volume_nll(log_volume: torch.Tensor, volume: PoseVolume, pose_gt_tile: torch.Tensor) -> torch.Tensor:
-    """Mean negative log-likelihood of the true poses' cells (poses outside the search are left out)."""
-    idx, inside = volume.cell_of(pose_gt_tile)
-    ll = log_volume.flatten(1).gather(1, idx[:, None])[:, 0]
-    ok = inside & torch.isfinite(ll)
-    return -torch.where(ok, ll, torch.zeros_like(ll)).sum() / ok.sum().clamp(min=1)
 
 
 def build_orienternet(

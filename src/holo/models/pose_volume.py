@@ -217,3 +217,11 @@ class PoseVolume(nn.Module):
         inside = (k >= 0) & (k < n_yaw) & (i >= 0) & (i < ns) & (j >= 0) & (j < ns)
         idx = (k.clamp(0, n_yaw - 1) * ns + i.clamp(0, ns - 1)) * ns + j.clamp(0, ns - 1)
         return idx, inside
+
+
+def volume_nll(log_volume: torch.Tensor, volume: PoseVolume, pose_gt_tile: torch.Tensor) -> torch.Tensor:
+    """Mean negative log-likelihood of the true poses' cells (poses outside the search are left out)."""
+    idx, inside = volume.cell_of(pose_gt_tile)
+    ll = log_volume.flatten(1).gather(1, idx[:, None])[:, 0]
+    ok = inside & torch.isfinite(ll)
+    return -torch.where(ok, ll, torch.zeros_like(ll)).sum() / ok.sum().clamp(min=1)

@@ -40,7 +40,7 @@ from holo.geometry import GridSpec, apply_homography
 from holo.models.bev import build_bev, check_inputs
 from holo.models.estimator import stack_states
 from holo.models.homography_head import pose_state
-from holo.models.pose_volume import PoseVolume
+from holo.models.pose_volume import PoseVolume, volume_nll
 
 #: Clamp of probabilities before logs, so 0/1 oracle masks give finite logits.
 EPS = 1e-4
@@ -280,6 +280,18 @@ class TemplateMatcher(PoseVolume):
         # Per ring, BEV channels p_road, p_building, footprint against A_road, A_building, Σ B: the
         # footprint multiplies p in the resampling (zero padding), so one grid_sample gives p * fp and fp.
         return self.mask(self.correlate(self._prefilter(bev_prob), torch.cat([a, b], 2).flatten(1, 2)))
+
+    def posterior_nll(
+        self, bev_prob: torch.Tensor, map_input: torch.Tensor, pose_gt_tile: torch.Tensor, temperature: float
+    ) -> torch.Tensor:
+        """Mean NLL of the true poses' cells under the search's posterior softmax(LLR / temperature) over
+        all candidates; differentiable in ``bev_prob`` (``train.stage=search`` trains the BEV with it)."""
+        if not temperature > 0:
+            raise InputError(f"loss.search_temperature must be > 0, got {temperature}")
+        with torch.autocast(device_type=map_input.device.type, enabled=False):
+            q = self.map_probabilities(map_input[:, :2])
+            llr = self.scores(bev_prob.float(), q) / temperature
+            return volume_nll(torch.log_softmax(llr.flatten(1), 1).view_as(llr), self, pose_gt_tile)
 
     @torch.no_grad()
     def search(

@@ -15,7 +15,9 @@ from holo.inference import confidence_from_iterates, world_poses
 from holo.metrics import IoUAccumulator, LocalizationMetrics
 from holo.models import build_loss, build_model
 
-TRAIN_STAGES = ("full", "bev")  # bev: camera BEV segmentation only (a cheaper first stage)
+#: bev: camera BEV segmentation only (a cheaper first stage); search: the camera BEV trained through the
+#: exhaustive search (``model.coarse``), its BCE plus the search posterior's NLL of the true pose.
+TRAIN_STAGES = ("full", "bev", "search")
 
 
 def submodule(model: torch.nn.Module, name: str, key: str) -> torch.nn.Module:
@@ -120,10 +122,21 @@ class HoloModule(L.LightningModule):
             raise InputError(
                 f"config field 'train.stage' is {self.stage!r}, expected one of {list(TRAIN_STAGES)}"
             )
-        if self.stage == "bev" and not (
+        if self.stage in ("bev", "search") and not (
             hasattr(self.model, "bev") and getattr(self.model.bev, "mode", None) == "camera"
         ):
-            raise InputError("train.stage=bev trains camera BEV perception: it needs model.bev_input=camera")
+            raise InputError(
+                f"train.stage={self.stage} trains camera BEV perception: it needs model.bev_input=camera"
+            )
+        if self.stage == "search" and getattr(self.model, "coarse", None) is None:
+            raise InputError(
+                "train.stage=search trains the BEV through the search: it needs model.coarse.enabled=true"
+            )
+        if self.stage == "search" and not (cfg.loss.lambda_search > 0 and cfg.loss.search_temperature > 0):
+            raise InputError(
+                "train.stage=search: loss.lambda_search and loss.search_temperature must be > 0, got "
+                f"{cfg.loss.lambda_search} and {cfg.loss.search_temperature}"
+            )
         self.frozen = [submodule(self.model, name, "train.freeze") for name in cfg.train.freeze]
         for sub in self.frozen:
             # Lightning does not call train() when fitting starts, so eval mode is set here as well.
@@ -145,13 +158,24 @@ class HoloModule(L.LightningModule):
         self.skipped += batch.get("skipped", [])
         if "pose_gt" not in batch:  # every sample of the batch was skipped
             return None
-        if self.stage == "bev":
+        if self.stage in ("bev", "search"):
             # BEV segmentation alone: the pose terms (thousands, against ~300 for the weighted BCE)
             # would otherwise take most of the clipped gradient norm from the perception they share.
             _, bev_logits = self.model.bev(batch)
             bce = self.loss.bce(bev_logits, batch["bev_target"])
             total = self.loss.lambda_sem * bce
-            terms = {"bce_bev": bce.detach(), "total": total.detach()}
+            terms = {"bce_bev": bce.detach()}
+            if self.stage == "search":
+                # The search's class models stay fixed; the BEV learns to rank the true pose first.
+                nll = self.model.coarse.posterior_nll(
+                    torch.sigmoid(bev_logits.float()),
+                    batch["map"],
+                    batch["pose_gt_tile"],
+                    float(self.cfg.loss.search_temperature),
+                )
+                total = total + float(self.cfg.loss.lambda_search) * nll
+                terms["search_nll"] = nll.detach()
+            terms["total"] = total.detach()
         else:
             out = self.model(batch)
             total, terms = self.loss(out, batch)

@@ -48,8 +48,8 @@ def _strategy(cfg: DictConfig, multi: bool) -> str:
     s = cfg.train.strategy
     if s == "auto" and multi:
         s = "ddp"
-    if s == "ddp" and cfg.train.stage == "bev":
-        # The BEV stage leaves the map encoder and estimator without gradients, which plain DDP refuses.
+    if s == "ddp" and cfg.train.stage in ("bev", "search"):
+        # The BEV and search stages leave the map encoder and estimator without gradients, which plain DDP refuses.
         s = "ddp_find_unused_parameters_true"
     return s
 

@@ -7,6 +7,8 @@
 # Train: holo train configs/bench/holo_img128_search.yaml --run-dir RUN \
 #   train.init_checkpoint=runs/v9/bev_extra/checkpoints/last.ckpt "data.extra_train_roots=[data/bench-helsinki-extra]"
 # then refit the class models to the new BEV (`holo fit-coarse`).
+# Measured (docs/benchmark.md): 800 steps from runs/v9/bev_extra did not move held-out Helsinki
+# (R@2m 58.37 against 60.49 %, APE 6.92 against 7.08 m); not shipped.
 defaults: [holo_img128_bev.yaml]
 
 model:

@@ -15,14 +15,12 @@ model:
   coarse:
     rings_m: [10.0, 20.0]
     road:
-      bands_m: [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
       probs:
         - [0.987, 0.939, 0.726, 0.309, 0.09, 0.024, 0.02]
         - [0.97, 0.912, 0.707, 0.331, 0.114, 0.037, 0.01]
         - [0.914, 0.855, 0.68, 0.391, 0.198, 0.099, 0.015]
       marginal: [0.457, 0.222, 0.152]
     building:
-      bands_m: [0.0, 1.0, 3.0]
       probs:
         - [0.868, 0.314, 0.033, 0.01]
         - [0.974, 0.514, 0.124, 0.05]
@@ -30,11 +28,9 @@ model:
       marginal: [0.069, 0.32, 0.448]
 
 loss:
-  lambda_search: 10.0  # equal gradient norm with the weighted BCE at T = 30 (one batch measured)
-  search_temperature: 30.0
+  lambda_search: 10.0  # equal gradient norm with the weighted BCE at the default T = 30 (one batch)
 
 train:
   stage: search
   steps: 800
   val_every: 200
-  ckpt_every: 100

@@ -379,15 +379,17 @@ def test_init_modules_take_a_holo_runs_perception_into_a_matcher(trained, synth_
             torch.testing.assert_close(v, holo_state[k], msg=k)
 
 
-def test_bev_stage_trains_perception_only_and_learns_it(synth_root, tmp_path):
-    """train.stage=bev: the BEV perception learns its segmentation (IoU in eval mode), nothing else moves."""
+def _stage_module(synth_root, stage: str, loss: dict | None = None, coarse: dict | None = None):
+    """A camera HoloModule for ``train.stage=stage`` (no augmentation, seed 0) and one training batch."""
     from holo.data.datamodule import HoloDataModule
-    from holo.metrics import IoUAccumulator
     from holo.train.module import HoloModule
 
     cfg = synth_config(synth_root)
     OmegaConf.set_struct(cfg, False)
-    cfg.train.update({**TRAIN, "batch_size": 2, "stage": "bev"})
+    cfg.train.update({**TRAIN, "batch_size": 2, "stage": stage})
+    cfg.loss.update(loss or {})
+    if coarse:
+        OmegaConf.update(cfg, "model.coarse", coarse, merge=True)
     fixed = {"resize_lim": [1.0, 1.0], "bot_pct_lim": [0.0, 0.0], "rot_lim_deg": [0.0, 0.0], "flip": False}
     OmegaConf.update(cfg, "data.augment", fixed, merge=True)
     OmegaConf.set_struct(cfg, True)
@@ -395,7 +397,15 @@ def test_bev_stage_trains_perception_only_and_learns_it(synth_root, tmp_path):
     module = HoloModule(cfg)
     dm = HoloDataModule(cfg)
     dm.setup("fit")
-    batch = next(iter(dm.train_dataloader()))
+    return module, next(iter(dm.train_dataloader()))
+
+
+def test_bev_stage_trains_perception_only_and_learns_it(synth_root, tmp_path):
+    """train.stage=bev: the BEV perception learns its segmentation (IoU in eval mode), nothing else moves."""
+    from holo.metrics import IoUAccumulator
+    from holo.train.module import HoloModule
+
+    module, batch = _stage_module(synth_root, "bev")
     before = {k: v.clone() for k, v in module.model.state_dict().items()}
 
     def iou() -> float:
@@ -430,22 +440,14 @@ def test_search_stage_teaches_the_bev_to_localize_through_the_search(synth_root)
     """train.stage=search with the BCE weighted 0: the search posterior's NLL alone takes an untrained
     camera BEV from estimates ~45 m off to within two map cells (2 m) and 1.5° on the batch it fits
     (eval mode); only the BEV moves."""
-    from holo.data.datamodule import HoloDataModule
     from holo.train.module import HoloModule
 
-    cfg = synth_config(synth_root)
-    OmegaConf.set_struct(cfg, False)
-    cfg.train.update({**TRAIN, "batch_size": 2, "stage": "search"})
-    cfg.loss.update({"lambda_sem": 0.0, "lambda_search": 1.0, "search_temperature": 5.0})
-    OmegaConf.update(cfg, "model.coarse", {"enabled": True, "refine_iterations": 0}, merge=True)
-    fixed = {"resize_lim": [1.0, 1.0], "bot_pct_lim": [0.0, 0.0], "rot_lim_deg": [0.0, 0.0], "flip": False}
-    OmegaConf.update(cfg, "data.augment", fixed, merge=True)
-    OmegaConf.set_struct(cfg, True)
-    torch.manual_seed(0)
-    module = HoloModule(cfg)
-    dm = HoloDataModule(cfg)
-    dm.setup("fit")
-    batch = next(iter(dm.train_dataloader()))
+    module, batch = _stage_module(
+        synth_root,
+        "search",
+        loss={"lambda_sem": 0.0, "lambda_search": 1.0, "search_temperature": 5.0},
+        coarse={"enabled": True, "refine_iterations": 0},
+    )
     before = {k: v.clone() for k, v in module.model.state_dict().items()}
 
     def errors() -> tuple[torch.Tensor, torch.Tensor]:

@@ -51,6 +51,8 @@ class HoloLoss(nn.Module):
         semantic_terms: tuple[str, ...] = SEMANTIC_TERMS,
         lambda_corner: float = LossSection.lambda_corner,
         lambda_nll: float = LossSection.lambda_nll,
+        lambda_search: float = LossSection.lambda_search,
+        search_temperature: float = LossSection.search_temperature,
     ) -> None:
         super().__init__()
         unknown = set(semantic_terms) - set(SEMANTIC_TERMS)
@@ -76,6 +78,13 @@ class HoloLoss(nn.Module):
         if not lambda_nll > 0:
             raise ValueError(f"loss.lambda_nll must be > 0, got {lambda_nll}")
         self.lambda_nll = lambda_nll
+        if not (lambda_search > 0 and search_temperature > 0):
+            raise ValueError(
+                "loss.lambda_search and loss.search_temperature must be > 0, got "
+                f"{lambda_search} and {search_temperature}"
+            )
+        # train.stage=search: the weight and temperature of the search posterior's NLL.
+        self.lambda_search, self.search_temperature = lambda_search, search_temperature
         self.register_buffer("pos_weight", torch.tensor(float(pos_weight)), persistent=False)
 
     def bce(self, logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -136,6 +145,8 @@ def build_loss(cfg: DictConfig) -> HoloLoss:
             semantic_terms=tuple(c.semantic_terms),
             lambda_corner=c.lambda_corner,
             lambda_nll=c.lambda_nll,
+            lambda_search=float(c.lambda_search),
+            search_temperature=float(c.search_temperature),
         )
     except ValueError as exc:
         raise InputError(f"config: {exc}") from exc

@@ -18,6 +18,8 @@ from holo.models import build_loss, build_model
 #: bev: camera BEV segmentation only (a cheaper first stage); search: the camera BEV trained through the
 #: exhaustive search (``model.coarse``), its BCE plus the search posterior's NLL of the true pose.
 TRAIN_STAGES = ("full", "bev", "search")
+#: The stages that train the camera BEV alone (the map encoder and estimator get no gradient).
+BEV_STAGES = ("bev", "search")
 
 
 def submodule(model: torch.nn.Module, name: str, key: str) -> torch.nn.Module:
@@ -122,7 +124,7 @@ class HoloModule(L.LightningModule):
             raise InputError(
                 f"config field 'train.stage' is {self.stage!r}, expected one of {list(TRAIN_STAGES)}"
             )
-        if self.stage in ("bev", "search") and not (
+        if self.stage in BEV_STAGES and not (
             hasattr(self.model, "bev") and getattr(self.model.bev, "mode", None) == "camera"
         ):
             raise InputError(
@@ -131,11 +133,6 @@ class HoloModule(L.LightningModule):
         if self.stage == "search" and getattr(self.model, "coarse", None) is None:
             raise InputError(
                 "train.stage=search trains the BEV through the search: it needs model.coarse.enabled=true"
-            )
-        if self.stage == "search" and not (cfg.loss.lambda_search > 0 and cfg.loss.search_temperature > 0):
-            raise InputError(
-                "train.stage=search: loss.lambda_search and loss.search_temperature must be > 0, got "
-                f"{cfg.loss.lambda_search} and {cfg.loss.search_temperature}"
             )
         self.frozen = [submodule(self.model, name, "train.freeze") for name in cfg.train.freeze]
         for sub in self.frozen:
@@ -158,7 +155,7 @@ class HoloModule(L.LightningModule):
         self.skipped += batch.get("skipped", [])
         if "pose_gt" not in batch:  # every sample of the batch was skipped
             return None
-        if self.stage in ("bev", "search"):
+        if self.stage in BEV_STAGES:
             # BEV segmentation alone: the pose terms (thousands, against ~300 for the weighted BCE)
             # would otherwise take most of the clipped gradient norm from the perception they share.
             _, bev_logits = self.model.bev(batch)
@@ -171,9 +168,9 @@ class HoloModule(L.LightningModule):
                     torch.sigmoid(bev_logits.float()),
                     batch["map"],
                     batch["pose_gt_tile"],
-                    float(self.cfg.loss.search_temperature),
+                    self.loss.search_temperature,
                 )
-                total = total + float(self.cfg.loss.lambda_search) * nll
+                total = total + self.loss.lambda_search * nll
                 terms["search_nll"] = nll.detach()
             terms["total"] = total.detach()
         else:

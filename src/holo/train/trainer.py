@@ -21,7 +21,7 @@ from omegaconf import DictConfig
 from holo.data.datamodule import HoloDataModule, require_dataroot
 from holo.errors import InputError, Interrupted
 from holo.files import atomic_path
-from holo.train.module import HoloModule, submodule
+from holo.train.module import BEV_STAGES, HoloModule, submodule
 
 
 class AtomicCheckpointIO(TorchCheckpointIO):
@@ -48,7 +48,7 @@ def _strategy(cfg: DictConfig, multi: bool) -> str:
     s = cfg.train.strategy
     if s == "auto" and multi:
         s = "ddp"
-    if s == "ddp" and cfg.train.stage in ("bev", "search"):
+    if s == "ddp" and cfg.train.stage in BEV_STAGES:
         # The BEV and search stages leave the map encoder and estimator without gradients, which plain DDP refuses.
         s = "ddp_find_unused_parameters_true"
     return s

@@ -2,10 +2,12 @@
 # Reproduces holo's synthetic benchmark (docs/benchmark.md): data, 7 trainings, evaluations, report.
 # JOBS trainings run side by side, one CPU thread each (default 2, for a 2-core machine). A finished
 # run (RUN_DIR/eval.json present) is skipped; an interrupted one resumes from its last checkpoint.
+# STEPS (default 1500, what docs/benchmark.md reports) overrides the configs' 700 training steps.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 HOLO=${HOLO:-.venv/bin/holo}
 JOBS=${JOBS:-2}
+STEPS=${STEPS:-1500}
 DATA=data/bench-helsinki
 export OMP_NUM_THREADS=1
 
@@ -18,12 +20,13 @@ run_variant() {
   mkdir -p "$run"
   local resume=()
   [ -f "$run/checkpoints/last.ckpt" ] && resume=(--resume)
-  "$HOLO" train "configs/bench/$v.yaml" --run-dir "$run" "${resume[@]}" > "$run/train.log" 2>&1
+  "$HOLO" train "configs/bench/$v.yaml" --run-dir "$run" "${resume[@]}" train.steps="$STEPS" \
+    train.val_every=$((STEPS / 3)) train.ckpt_every=$((STEPS / 6)) > "$run/train.log" 2>&1
   "$HOLO" eval "configs/bench/$v.yaml" --checkpoint "$run/checkpoints/last.ckpt" \
     --json "$run/eval.json" > "$run/eval.txt" 2>&1
 }
 export -f run_variant
-export HOLO
+export HOLO STEPS
 
 # Claim 1 (homography vs pose head) first, the oracle upper bound last.
 printf '%s\n' holo_it1 holo_posehead holo holo_ca holo_it2 holo_no_map_sem holo_oracle |

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+import math
 from pathlib import Path
 
 import torch
@@ -43,3 +45,19 @@ def synth_config(root: Path, base: str = "holo_synth_cpu.yaml", **data):
     )
     OmegaConf.set_struct(cfg, True)
     return cfg
+
+
+def train_and_evaluate(config: str, run: Path, data_args: list[str]) -> dict:
+    """Trains ``config`` 3 steps at batch 1 through the CLI, evaluates 2 validation samples from the
+    checkpoint alone and returns the report (asserting it is finite and on the validation split)."""
+    from holo.cli.main import main
+
+    train = ["train.batch_size=1", "train.steps=3", "train.val_every=3", "train.ckpt_every=3"]
+    train += ["train.limit_val_batches=1", "train.accelerator=cpu"]
+    assert main(["train", config, "--run-dir", str(run), *data_args, *train]) == 0
+    out = run / "eval.json"
+    ckpt = run / "checkpoints" / "last.ckpt"
+    assert main(["eval", "--checkpoint", str(ckpt), "--limit", "2", "--json", str(out), *data_args]) == 0
+    rep = json.loads(out.read_text())
+    assert rep["n"] == 2 and rep["split"] == "val" and math.isfinite(rep["ape_m"])
+    return rep

@@ -31,7 +31,7 @@ from holo.errors import InputError
 from holo.osm import read_osm, resolve_origin
 from holo.synth.av2_writer import EGO_ORIGIN_HEIGHT_M, hole_free
 from holo.synth.rig import _AV2_54BC, av2_rig
-from holo_testing import CONFIGS
+from holo_testing import CONFIGS, train_and_evaluate
 
 SIZE = (128, 96)  # the fixture's landscape image size (ring_front_center: 96 x 128)
 
@@ -334,24 +334,8 @@ def test_the_cpu_config_reads_it(av2_root, tmp_path):
 
 @pytest.mark.slow
 def test_the_av2_config_trains_and_evaluates_on_it(av2_root, tmp_path):
-    from holo.cli.main import main
-
     args = [f"data.dataroot={av2_root}", f"data.cache_dir={tmp_path / 'cache'}", "data.image_size=[64,176]"]
-    train = [
-        "train.batch_size=1",
-        "train.steps=3",
-        "train.val_every=3",
-        "train.ckpt_every=3",
-        "train.limit_val_batches=1",
-        "train.accelerator=cpu",
-    ]
-    run = tmp_path / "run"
-    assert main(["train", "configs/holo_av2.yaml", "--run-dir", str(run), *args, *train]) == 0
-    out = tmp_path / "eval.json"
-    ckpt = run / "checkpoints" / "last.ckpt"
-    assert main(["eval", "--checkpoint", str(ckpt), "--limit", "2", "--json", str(out), *args]) == 0
-    rep = json.loads(out.read_text())
-    assert rep["n"] == 2 and rep["split"] == "val" and np.isfinite(rep["ape_m"])
+    train_and_evaluate("configs/holo_av2.yaml", tmp_path / "run", args)
 
 
 def test_the_official_av2_package_reads_it(av2_root):

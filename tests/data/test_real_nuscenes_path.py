@@ -7,7 +7,6 @@ import json
 import numpy as np
 import pytest
 
-from holo.cli.main import main
 from holo.config import load_config
 from holo.data.datamodule import build_adapter
 from holo.osm.align import NUSCENES_DRIFT_DEG
@@ -15,6 +14,7 @@ from holo.synth.generate import SynthConfig, generate
 from holo.synth.procedural import ProceduralConfig
 from holo.synth.sources import procedural
 from holo.synth.trajectory import DriveConfig
+from holo_testing import train_and_evaluate
 
 MINI_TRAIN_FIRST = ["scene-0061", "scene-0553"]  # create_splits_scenes()["mini_train"][:2]
 MINI_VAL_FIRST = ["scene-0103"]
@@ -85,18 +85,4 @@ def test_the_osm_drift_correction_aligns_the_map_with_the_world(real_layout):
 def test_the_paper_config_trains_and_evaluates_on_it(real_layout, tmp_path):
     real_layout, _ = real_layout
     args = [f"data.dataroot={real_layout}", f"data.osm_dir={real_layout / 'osm'}", "data.image_size=[64,176]"]
-    train = [
-        "train.batch_size=1",
-        "train.steps=3",
-        "train.val_every=3",
-        "train.ckpt_every=3",
-        "train.limit_val_batches=1",
-        "train.accelerator=cpu",
-    ]
-    run = tmp_path / "run"
-    assert main(["train", "configs/holo_nuscenes.yaml", "--run-dir", str(run), *args, *train]) == 0
-    out = tmp_path / "eval.json"
-    ckpt = run / "checkpoints" / "last.ckpt"
-    assert main(["eval", "--checkpoint", str(ckpt), "--limit", "2", "--json", str(out), *args]) == 0
-    rep = json.loads(out.read_text())
-    assert rep["n"] == 2 and rep["split"] == "val" and np.isfinite(rep["ape_m"])
+    train_and_evaluate("configs/holo_nuscenes.yaml", tmp_path / "run", args)

@@ -30,3 +30,17 @@ def test_report_carries_the_priors_own_errors():
     assert rep["prior"]["ape_m"] == pytest.approx((5.0 + 6.0) / 2)
     assert rep["prior"]["aoe_deg"] == pytest.approx(math.degrees(0.15))
     assert rep["ape_m"] == pytest.approx(rep["prior"]["ape_m"]) and rep["prior"]["n"] == rep["n"] == 2
+
+
+def test_the_text_report_says_when_a_single_iteration_has_no_confidence():
+    from holo.train.evaluate import report_text
+
+    acc = EvalAccumulator()
+    for _ in range(2):
+        acc.update(*batch_and_output(torch.zeros(2, 3)))
+    rep = acc.report()
+    assert rep["confidence_vs_error"] != rep["confidence_vs_error"]  # NaN: one iteration, nothing to rank by
+    text = report_text(rep)
+    assert "confidence vs position error: undefined" in text and "Spearman" not in text
+    rep["confidence_vs_error"] = -0.42
+    assert "Spearman -0.42" in report_text(rep)

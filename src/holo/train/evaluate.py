@@ -112,10 +112,15 @@ def report_text(report: dict, name: str = "HOLO") -> str:
         f"lateral error {report['lateral_m']:.2f} m, longitudinal error {report['longitudinal_m']:.2f} m, "
         f"median position {report['median_position_m']:.2f} m, median yaw {report['median_orientation_deg']:.2f}°",
     ]
-    lines += [
-        f"confidence vs position error: Spearman {report.get('confidence_vs_error', float('nan')):.2f} "
-        "(negative: lower confidence goes with larger error)"
-    ]
+    rho = report.get("confidence_vs_error")
+    if rho is not None and math.isfinite(rho):
+        lines.append(
+            f"confidence vs position error: Spearman {rho:.2f} (negative: lower confidence goes with larger error)"
+        )
+    else:  # a single iteration without a search has no update to measure convergence by
+        lines.append(
+            "confidence vs position error: undefined (one iteration and no search, or under 3 samples)"
+        )
     iou = report["iou"]
     lines += [
         f"IoU: BEV road {iou['bev_road']:.2f}, BEV building {iou['bev_building']:.2f}, "

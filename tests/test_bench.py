@@ -8,6 +8,10 @@ from holo.cli.main import main
 from holo.config import load_config
 from holo.models import build_model
 
+# 32x32 px BEV and map, 32x96 images: bf16 convolutions take PyTorch's slow reference kernel on CPUs
+# without native bf16 (9 min for the full-size script here), and these tests check the scripts, not speed.
+SMALL = ["grid.bev.mpp=2.0", "grid.map.mpp=4.0", "data.image_size=[32,96]"]
+
 
 def test_bench_json_has_the_stated_keys(tmp_path, capsys):
     out = tmp_path / "bench.json"
@@ -93,6 +97,7 @@ def test_gpu_check_script_runs_its_measurements_on_a_cpu(tmp_path):
             "2",
             "--out",
             str(out),
+            *SMALL,
         ]
     )
     assert json.loads(out.read_text())["train_bf16"]["batch_size"] == 2
@@ -103,7 +108,17 @@ def test_gpu_check_script_runs_its_measurements_on_a_cpu(tmp_path):
 
 def test_bench_bf16_says_so(tmp_path, capsys):
     out = tmp_path / "bench.json"
-    args = ["bench", "configs/holo_synth_oracle.yaml", "--iterations", "1", "--repeats", "1", "--warmup", "0"]
+    args = [
+        "bench",
+        "configs/holo_synth_oracle.yaml",
+        *SMALL,
+        "--iterations",
+        "1",
+        "--repeats",
+        "1",
+        "--warmup",
+        "0",
+    ]
     assert main([*args, "--bf16", "--no-flops", "--json", str(out)]) == 0
     assert json.loads(out.read_text())["precision"] == "bf16 autocast"
     assert "bf16 autocast" in capsys.readouterr().out

@@ -31,8 +31,8 @@ $(AV2_STAMP): $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/holo demo
 
-# The whole suite (about 4 minutes on 2 idle cores); `make test-fast` skips the tests marked slow
-# (2-process DDP, overfitting one batch, subprocess and real-extract renders).
+# The whole suite (8 to 18 minutes on 2 idle cores, depending on the machine); `make test-fast` skips the
+# tests marked slow (2-process DDP, overfitting one batch, subprocess and real-extract renders).
 test: $(STAMP) $(AV2_STAMP)
 	$(PY) -m ruff check src tests benchmarks
 	$(PY) -m pytest -q $(PYTEST_ARGS)

@@ -119,7 +119,12 @@ def test_every_parameter_gets_a_finite_gradient(name, extra):
 
 @pytest.mark.parametrize("extra", [{}, CA_SMALL])
 def test_bf16_autocast_keeps_the_dlt_and_poses_in_float32(extra):
-    cfg = load_config("holo_synth_oracle.yaml", **NON_SQUARE, **extra)
+    # half NON_SQUARE's resolution: bf16 convolutions take the slow reference kernel on most CPUs
+    coarse = {
+        "grid.bev": {**NON_SQUARE["grid.bev"], "mpp": 1.0},
+        "grid.map": {**NON_SQUARE["grid.map"], "mpp": 2.0},
+    }
+    cfg = load_config("holo_synth_oracle.yaml", **coarse, **extra)
     model = build_model(cfg)
     batch = make_batch(cfg, batch=2)
     with torch.autocast("cpu", dtype=torch.bfloat16):

@@ -32,6 +32,11 @@ def test_unknown_override_suggests_nearest(cfg_file):
         InputError, match=r"unknown config key 'train\.bach_size'; did you mean 'train\.batch_size'"
     ):
         load_config(cfg_file, ["train.bach_size=8"])
+    # the right name in the wrong section: every key with that name, not the nearest spelling
+    with pytest.raises(InputError, match=r"unknown config key 'train\.seed'; did you mean 'seed'\?"):
+        load_config(cfg_file, ["train.seed=1"])
+    with pytest.raises(InputError, match=r"did you mean 'grid\.bev\.mpp' or 'grid\.map\.mpp'\?"):
+        load_config(cfg_file, ["data.mpp=1"])
     with pytest.raises(InputError, match="key=value"):
         apply_overrides(load_config(cfg_file), ["train.lr"])
     with pytest.raises(InputError, match="does not exist"):

@@ -46,8 +46,11 @@ def _parse_value(text: str):
 
 
 def _unknown_key(key: str, known: list[str], source: str = "") -> InputError:
-    near = difflib.get_close_matches(key, known, n=1)
-    hint = f"; did you mean '{near[0]}'?" if near else ""
+    # A right name in the wrong section (train.seed for seed) is a likelier slip than a misspelling.
+    leaf = key.rsplit(".", 1)[-1]
+    near = [k for k in known if k.rsplit(".", 1)[-1] == leaf][:3]
+    near = near or difflib.get_close_matches(key, known, n=1)
+    hint = f"; did you mean {' or '.join(repr(k) for k in near)}?" if near else ""
     return InputError(f"{source}unknown config key '{key}'{hint}")
 
 

@@ -11,6 +11,8 @@ from holo.models import build_model
 # 32x32 px BEV and map, 32x96 images: bf16 convolutions take PyTorch's slow reference kernel on CPUs
 # without native bf16 (9 min for the full-size script here), and these tests check the scripts, not speed.
 SMALL = ["grid.bev.mpp=2.0", "grid.map.mpp=4.0", "data.image_size=[32,96]"]
+#: One timed run of one iteration, no warm-up: the bench tests check what is reported, not speed.
+ONE_RUN = ["--iterations", "1", "--repeats", "1", "--warmup", "0"]
 
 
 def test_bench_json_has_the_stated_keys(tmp_path, capsys):
@@ -58,12 +60,7 @@ def test_bench_times_the_exhaustive_search_of_template_orienternet_and_coarse_to
                 [
                     "bench",
                     *args,
-                    "--iterations",
-                    "1",
-                    "--repeats",
-                    "1",
-                    "--warmup",
-                    "0",
+                    *ONE_RUN,
                     "--no-flops",
                     "--json",
                     str(out),
@@ -112,12 +109,7 @@ def test_bench_bf16_says_so(tmp_path, capsys):
         "bench",
         "configs/holo_synth_oracle.yaml",
         *SMALL,
-        "--iterations",
-        "1",
-        "--repeats",
-        "1",
-        "--warmup",
-        "0",
+        *ONE_RUN,
     ]
     assert main([*args, "--bf16", "--no-flops", "--json", str(out)]) == 0
     assert json.loads(out.read_text())["precision"] == "bf16 autocast"

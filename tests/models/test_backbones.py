@@ -66,3 +66,26 @@ def test_backbones_renormalise_imagenet_input_to_their_weights_convention():
     torch.testing.assert_close(x * lite.in_scale + lite.in_shift, (rgb01 * 255 - 127) / 128)
     b0 = ImageBackbone("efficientnet-b0", 8)
     torch.testing.assert_close(x * b0.in_scale + b0.in_shift, x)
+
+
+def test_stride_8_backbone_starts_as_the_stride_16_one_on_a_twice_finer_grid():
+    torch.manual_seed(0)
+    coarse = ImageBackbone("efficientnet-lite0", 16).eval()
+    fine = ImageBackbone("efficientnet-lite0", 16, stride=8).eval()
+    missing, unexpected = fine.load_state_dict(coarse.state_dict(), strict=False)
+    assert not unexpected and missing and all(k.startswith("fine.") for k in missing)
+    x = torch.randn(1, 3, 64, 176)
+    with torch.no_grad():
+        a, b = coarse(x), fine(x)
+    assert a.shape == (1, 16, 4, 11) and b.shape == (1, 16, 8, 22)
+    up = torch.nn.functional.interpolate(a, size=(8, 22), mode="bilinear", align_corners=False)
+    torch.testing.assert_close(b, up)
+    # The branch is not dead: a nonzero last layer changes the output where the image differs.
+    torch.nn.init.normal_(fine.fine[-1].weight)
+    with torch.no_grad():
+        assert (fine(x) - up).abs().max() > 1e-3
+
+
+def test_unsupported_feature_stride_is_a_clear_error():
+    with pytest.raises(InputError, match=r"model\.image_backbone\.stride is 4"):
+        ImageBackbone("efficientnet-lite0", 16, stride=4)

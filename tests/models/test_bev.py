@@ -70,3 +70,23 @@ def test_oracle_mode_encodes_the_ground_truth_masks():
     phi, logits = model({"bev_target": (torch.rand(2, 2, 128, 64) > 0.5).float()})
     assert phi.shape == (2, 8, 128, 64) and logits.shape == (2, 2, 128, 64)
     assert not hasattr(model, "backbone")
+
+
+def test_stride_8_lifts_four_times_the_rays_at_the_same_total_weight():
+    batch = camera_batch(176 / 1600, 900 * 176 / 1600 - 64)
+    wide = GridSpec.from_extent(80.0, 80.0, 0.5)  # holds every frustum point of both cameras
+    coarse = LiftSplat(wide, (64, 176), 8, 4, (4.0, 27.0, 1.0), (-1e9, 1e9))
+    fine = LiftSplat(wide, (64, 176), 8, 4, (4.0, 27.0, 1.0), (-1e9, 1e9), stride=8)
+    assert coarse.frustum.shape == (23, 4, 11, 3) and fine.frustum.shape == (23, 8, 22, 3)
+    # Stride-8 ray centres sit at the centres of the 8 x 8 blocks (integer-centred pixels).
+    assert fine.frustum[0, 1, 2, :2].tolist() == [19.5, 11.5]
+    # A constant feature (context 1, uniform depth) splats the same total at both strides, so a
+    # stride-16 model's BEV encoder sees the scale it was trained on.
+    totals = []
+    for lift, (fh, fw) in ((coarse, (4, 11)), (fine, (8, 22))):
+        torch.nn.init.zeros_(lift.head.weight)
+        with torch.no_grad():
+            lift.head.bias.copy_(torch.cat([torch.zeros(23), torch.ones(4)]))
+            totals.append(lift(torch.zeros(2, 8, fh, fw), batch).sum().item())
+    assert abs(totals[0] - 2 * 4 * 11 * 4) < 1e-3  # 2 cameras x 4 x 11 rays x 4 channels, all kept
+    assert abs(totals[1] / totals[0] - 1.0) < 1e-5

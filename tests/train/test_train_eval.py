@@ -513,3 +513,37 @@ def test_freeze_names_a_missing_module(synth_root, tmp_path):
     cfg = load_config(run_config(synth_root, tmp_path, freeze=["decoder"]))
     with pytest.raises(InputError, match=r"train\.freeze: the model has no sub-module 'decoder'"):
         HoloModule(cfg)
+
+
+def test_init_new_adds_a_branch_to_a_trained_model_and_refuses_anything_else(synth_root, tmp_path):
+    """train.init_new: a stride-16 camera run's weights start a stride-8 model whose new branch keeps its
+    (zero) initialisation; weights outside the named prefixes must still all be there."""
+    from holo.train.module import HoloModule
+    from holo.train.trainer import load_init_weights
+
+    def camera_module(stride: int) -> HoloModule:
+        cfg = synth_config(synth_root)
+        OmegaConf.update(cfg, "model.image_backbone.stride", stride)
+        return HoloModule(cfg)
+
+    def saved(module: HoloModule, name: str) -> str:
+        path = tmp_path / name
+        cfg = OmegaConf.to_container(module.cfg)
+        torch.save({"state_dict": module.state_dict(), "hyper_parameters": {"cfg": cfg}}, path)
+        return str(path)
+
+    src = camera_module(16)
+    s16 = saved(src, "s16.ckpt")
+    dst = camera_module(8)
+    with pytest.raises(InputError, match="does not fit"):
+        load_init_weights(dst, s16)  # strict: the stride-8 branch is not in the checkpoint
+    with pytest.raises(InputError, match=r"missing weights \['model\.bev\.backbone\.fine"):
+        load_init_weights(dst, s16, new=["bev.lift"])
+    load_init_weights(dst, s16, new=["bev.backbone.fine"])
+    state = dst.state_dict()
+    for k, v in src.state_dict().items():
+        torch.testing.assert_close(state[k], v, msg=k)
+    assert not state["model.bev.backbone.fine.1.weight"].any()
+    # Weights the model has no place for are refused, init_new or not.
+    with pytest.raises(InputError, match="unexpected weights"):
+        load_init_weights(camera_module(16), saved(dst, "s8.ckpt"), new=["bev.backbone.fine"])

@@ -86,8 +86,9 @@ class ImageBackboneSection:
     """The image backbone of LSS BEV perception."""
 
     name: str = "efficientnet-b0"  # or efficientnet-lite0
-    channels: int = 512  # width of the fused stride-16 camera feature
+    channels: int = 512  # width of the fused camera feature
     weights: str | None = None  # a local state-dict file, "packaged" (lite0 ImageNet weights), or null
+    stride: int = 16  # of the camera feature (the paper's 16) or 8 (holo's: 4x the frustum rays)
 
 
 @dataclass
@@ -276,6 +277,7 @@ class TrainSection:
     threads: int | None = None  # torch intra-op threads (null: torch's default)
     init_checkpoint: str | None = None  # start from another run's weights (not its optimizer state)
     init_modules: list[str] | None = None  # only these submodules of it (null: all)
+    init_new: list[str] = field(default_factory=list)  # weight-name prefixes it may lack (kept as built)
     stage: str = "full"  # bev: camera BEV segmentation alone; search: that plus the search's pose NLL
     freeze: list[str] = field(default_factory=list)  # sub-modules kept fixed (no gradient, eval mode)
 

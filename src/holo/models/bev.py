@@ -48,6 +48,9 @@ class LiftSplat(nn.Module):
         if h % stride or w % stride:
             raise ValueError(f"image size {h}x{w} is not divisible by the feature stride {stride}")
         self.grid, self.z_range, self.context_channels = grid, z_range, context_channels
+        # Each frustum point stands for a stride x stride pixel block; weighting it by the block's area
+        # (relative to stride 16) keeps the sum-pooled BEV's scale independent of the stride.
+        self.point_weight = (stride / 16.0) ** 2
         self.register_buffer("depths", depth_bins(*depth), persistent=False)
         fh, fw = h // stride, w // stride
         # Centres of the stride x stride pixel blocks, in the integer-centred pixel convention of K.
@@ -101,6 +104,8 @@ class LiftSplat(nn.Module):
         depth = out[:, :nd].softmax(1)
         ctx = out[:, nd:]
         vol = depth.unsqueeze(1) * ctx.unsqueeze(2)  # [B*N, C, D, fh, fw]
+        if self.point_weight != 1.0:
+            vol = vol * self.point_weight
         vol = vol.view(b, n, *vol.shape[1:]).permute(0, 1, 3, 4, 5, 2)  # [B, N, D, fh, fw, C]
         with torch.autocast(device_type=cam_feats.device.type, enabled=False):
             xyz = self.geometry(batch)
@@ -145,6 +150,7 @@ class BEVPerception(nn.Module):
         backbone: str = ImageBackboneSection.name,
         backbone_channels: int = ImageBackboneSection.channels,
         backbone_weights: str | None = ImageBackboneSection.weights,
+        backbone_stride: int = ImageBackboneSection.stride,
         context_channels: int = LiftSection.context_dim,
         depth: tuple[float, float, float] = tuple(LiftSection().depth),
         z_range: tuple[float, float] = tuple(LiftSection().z_range),
@@ -156,8 +162,10 @@ class BEVPerception(nn.Module):
             raise ValueError(f"model.bev_input must be 'camera' or 'oracle', got {mode!r}")
         self.mode, self.image_size = mode, tuple(image_size)
         if mode == "camera":
-            self.backbone = ImageBackbone(backbone, backbone_channels, backbone_weights)
-            self.lift = LiftSplat(grid, image_size, backbone_channels, context_channels, depth, z_range)
+            self.backbone = ImageBackbone(backbone, backbone_channels, backbone_weights, backbone_stride)
+            self.lift = LiftSplat(
+                grid, image_size, backbone_channels, context_channels, depth, z_range, backbone_stride
+            )
             in_ch = context_channels
         else:
             in_ch = n_classes
@@ -205,6 +213,7 @@ def build_bev(cfg: DictConfig) -> BEVPerception:
             backbone=bb.name,
             backbone_channels=int(bb.channels),
             backbone_weights=bb.weights,
+            backbone_stride=int(bb.stride),
             context_channels=int(lift.context_dim),
             depth=tuple(float(v) for v in lift.depth),
             z_range=tuple(float(v) for v in lift.z_range),

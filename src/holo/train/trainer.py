@@ -127,12 +127,16 @@ def run_dir_lock(run_dir: Path) -> Iterator[None]:
         yield
 
 
-def load_init_weights(module: HoloModule, path: str, modules: list[str] | None = None) -> None:
+def load_init_weights(
+    module: HoloModule, path: str, modules: list[str] | None = None, new: list[str] = ()
+) -> None:
     """Fine-tuning: start from another run's weights (not its optimizer or schedule).
 
     ``modules`` (``train.init_modules``, e.g. ``[bev, map_encoder]``) takes only those sub-modules of the
     model, each of which must fit exactly, so a matcher can start from a HOLO run's perception; None
-    loads the whole model strictly.
+    loads the whole model. ``new`` (``train.init_new``) names prefixes of the model's weights, relative
+    to the model (e.g. ``bev.backbone.fine``), that the checkpoint may lack: a branch added to a trained
+    model keeps its own initialisation. Every other weight must be there and fit.
     """
     from holo.inference import read_checkpoint
 
@@ -142,7 +146,14 @@ def load_init_weights(module: HoloModule, path: str, modules: list[str] | None =
     }
     try:
         if modules is None:
-            module.load_state_dict(state)
+            missing, _ = module.load_state_dict(state, strict=not new)
+            if new:
+                unexpected = sorted(set(state) - set(module.state_dict()))
+                if unexpected:
+                    raise RuntimeError(f"unexpected weights {unexpected[:5]}")
+                lacking = [k for k in missing if not any(k.startswith(f"model.{p}") for p in new)]
+                if lacking:
+                    raise RuntimeError(f"missing weights {lacking[:5]} (not under train.init_new)")
             return
         for name in modules:
             sub = submodule(module.model, name, "train.init_modules")
@@ -182,7 +193,7 @@ def _train(cfg: DictConfig, run_dir: Path, resume: bool) -> Path:
     module = HoloModule(cfg)
     init = cfg.train.init_checkpoint
     if init and not (resume and last.is_file()):
-        load_init_weights(module, init, cfg.train.init_modules)
+        load_init_weights(module, init, cfg.train.init_modules, list(cfg.train.init_new))
     try:
         with warnings.catch_warnings():
             if cfg.train.freeze:  # the frozen modules' eval mode is intended (HoloModule.train)

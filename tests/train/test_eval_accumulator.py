@@ -44,3 +44,18 @@ def test_the_text_report_says_when_a_single_iteration_has_no_confidence():
     assert "confidence vs position error: undefined" in text and "Spearman" not in text
     rep["confidence_vs_error"] = -0.42
     assert "Spearman -0.42" in report_text(rep)
+
+
+def test_report_gives_bev_iou_by_range_when_the_grid_is_known():
+    from holo.train.evaluate import report_text
+
+    out, batch = batch_and_output(torch.zeros(2, 3))
+    batch["bev_target"][:, 0] = 1.0  # road everywhere, predicted nowhere (logits 0 -> p 0.5, not > 0.5)
+    plain, ranged = EvalAccumulator(), EvalAccumulator(bev_mpp=2.0)
+    for acc in (plain, ranged):
+        acc.update(out, batch)
+    assert "bev_iou_by_range_m" not in plain.report()
+    rep = ranged.report()
+    # 4 x 4 px at 2 m: every pixel centre is within 10 m of the ego.
+    assert rep["bev_iou_by_range_m"]["0-10"]["road"] == 0.0
+    assert "BEV IoU by range, road / building: 0-10 m 0.0 / nan" in report_text(rep)

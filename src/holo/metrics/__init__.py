@@ -11,14 +11,16 @@ from holo.metrics.localization import (
     pose_errors,
     recall,
 )
-from holo.metrics.segmentation import IoUAccumulator
+from holo.metrics.segmentation import RANGE_BANDS_M, IoUAccumulator, RangeIoU
 
 __all__ = [
+    "RANGE_BANDS_M",
     "THRESHOLDS_DEG",
     "THRESHOLDS_M",
     "IoUAccumulator",
     "LocalizationMetrics",
     "PoseErrors",
+    "RangeIoU",
     "format_table",
     "markdown_table",
     "paired_difference",

@@ -67,7 +67,7 @@ def evaluate(
         num_workers=num_workers,
         collate_fn=collate,
     )
-    acc = EvalAccumulator()
+    acc = EvalAccumulator(float(cfg.grid.bev.mpp))
     tokens: list[str] = []
     skipped: list[str] = []
     with torch.inference_mode():
@@ -126,6 +126,12 @@ def report_text(report: dict, name: str = "HOLO") -> str:
         f"IoU: BEV road {iou['bev_road']:.2f}, BEV building {iou['bev_building']:.2f}, "
         f"map road {iou['map_road']:.2f}, map building {iou['map_building']:.2f}"
     ]
+    if "bev_iou_by_range_m" in report:
+        bands = ", ".join(
+            f"{band} m {v['road']:.1f} / {v['building']:.1f}"
+            for band, v in report["bev_iou_by_range_m"].items()
+        )
+        lines.append(f"BEV IoU by range, road / building: {bands}")
     return "\n".join(lines)
 
 

@@ -12,7 +12,7 @@ from omegaconf import DictConfig, OmegaConf
 from holo.config import from_container
 from holo.errors import HoloError, InputError
 from holo.inference import confidence_from_iterates, world_poses
-from holo.metrics import IoUAccumulator, LocalizationMetrics
+from holo.metrics import IoUAccumulator, LocalizationMetrics, RangeIoU
 from holo.models import build_loss, build_model
 
 #: bev: camera BEV segmentation only (a cheaper first stage); search: the camera BEV trained through the
@@ -39,9 +39,11 @@ class NonFiniteLossError(HoloError):
 class EvalAccumulator:
     """Per-iteration localization metrics and segmentation IoU over an evaluation."""
 
-    def __init__(self) -> None:
+    def __init__(self, bev_mpp: float | None = None) -> None:
+        """``bev_mpp`` (the BEV grid's metres per pixel) adds the BEV IoU in bands of range."""
         self.per_iteration: list[LocalizationMetrics] = []
         self.bev_iou = IoUAccumulator(("road", "building"))
+        self.bev_iou_by_range = RangeIoU(("road", "building"), bev_mpp) if bev_mpp else None
         self.map_iou = IoUAccumulator(("road", "building"))
         self.confidence: list[np.ndarray] = []
         self.prior = LocalizationMetrics()  # the priors themselves: what localization has to beat
@@ -59,7 +61,10 @@ class EvalAccumulator:
         for acc, pose in zip(self.per_iteration, world, strict=True):
             acc.update(pose, batch["pose_gt"])
         self.confidence.append(confidence_from_iterates(torch.stack(world, 1).cpu().numpy()))
-        self.bev_iou.update(torch.sigmoid(out["bev_logits"].float()), batch["bev_target"])
+        bev_prob = torch.sigmoid(out["bev_logits"].float())
+        self.bev_iou.update(bev_prob, batch["bev_target"])
+        if self.bev_iou_by_range is not None:
+            self.bev_iou_by_range.update(bev_prob, batch["bev_target"])
         self.map_iou.update(torch.sigmoid(out["map_logits"].float()), batch["map_target"])
 
     def _confidence_correlation(self) -> float:
@@ -76,14 +81,17 @@ class EvalAccumulator:
         """Samples and counts of all processes (torch.distributed), or this one alone."""
         if not (torch.distributed.is_available() and torch.distributed.is_initialized()):
             return self
-        m = EvalAccumulator()
+        m = EvalAccumulator(self.bev_iou_by_range.mpp if self.bev_iou_by_range else None)
         m.per_iteration = [acc.sync() for acc in self.per_iteration]
         m.prior = self.prior.sync()
         m.coarse = self.coarse.sync()
         gathered: list = [None] * torch.distributed.get_world_size()
         torch.distributed.all_gather_object(gathered, self.confidence)
         m.confidence = [c for part in gathered for c in part]
-        for mine, theirs in ((self.bev_iou, m.bev_iou), (self.map_iou, m.map_iou)):
+        pairs = [(self.bev_iou, m.bev_iou), (self.map_iou, m.map_iou)]
+        if self.bev_iou_by_range is not None:
+            pairs += zip(self.bev_iou_by_range.bands, m.bev_iou_by_range.bands, strict=True)
+        for mine, theirs in pairs:
             counts = torch.tensor([mine.intersection, mine.union], dtype=torch.float64)
             torch.distributed.all_reduce(counts)
             theirs.intersection, theirs.union = counts[0].long().numpy(), counts[1].long().numpy()
@@ -105,6 +113,8 @@ class EvalAccumulator:
             "map_road": mp["road"],
             "map_building": mp["building"],
         }
+        if self.bev_iou_by_range is not None:
+            final["bev_iou_by_range_m"] = self.bev_iou_by_range.compute()
         return final
 
 

@@ -123,3 +123,25 @@ def test_bev_figure_draws_a_bev_stage_after_the_run_it_started_from(tmp_path):
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     with pytest.raises(InputError, match="no 'train/bce_bev'"):
         bev_figure({**logs, "pose": (read_training_log(tmp_path / "pose"), 0)}, tmp_path / "x.png")
+
+
+def test_report_pairs_a_bev_stage_with_an_evaluation_that_has_no_training_log(tmp_path, capsys):
+    bev, shipped = tmp_path / "bev", tmp_path / "shipped"
+    rows = [{"step": s, "epoch": 0, "train/bce_bev": 0.5 - s / 1000} for s in range(0, 50, 10)]
+    write_log(bev, 0, rows)
+    shipped.mkdir()
+    (bev / "eval.json").write_text(json.dumps(eval_json(2.0)))
+    (shipped / "eval.json").write_text(json.dumps(eval_json(3.0)))
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "convergence.png").write_bytes(b"stale")
+    md = benchmark_report({"BEV": bev, "shipped": shipped}, out, compare=[("BEV", "shipped")])
+    text = md.read_text()
+    assert "| BEV | 41 | - | - | 2.10 - 2.10 | 1.50 - 1.50 |" in text
+    assert "| shipped | - | - | - | 3.10 - 3.10 | 1.50 - 1.50 |" in text
+    assert "| BEV vs shipped | -1.00 [-1.00, -1.00]" in text
+    assert not (out / "convergence.png").exists()  # nothing to draw, and no stale figure passes for it
+    assert main(["report", f"B={bev}", f"S={shipped}", "--out", str(out)]) == 0
+    assert "no run logged pose errors to draw" in capsys.readouterr().out
+    with pytest.raises(InputError, match=r"--curves: \['shipped'\] logged no training pose errors"):
+        benchmark_report({"BEV": bev, "shipped": shipped}, out, curves=["shipped"])

@@ -67,7 +67,8 @@ def _report(args: argparse.Namespace) -> int:
         runs[label] = run
     md = benchmark_report(runs, args.out, args.curves, [tuple(c) for c in args.compare or []])
     print(md.read_text(), end="")
-    print(f"wrote {md} and {md.parent / 'convergence.png'}")
+    figure = md.parent / "convergence.png"
+    print(f"wrote {md}" + (f" and {figure}" if figure.is_file() else " (no run logged pose errors to draw)"))
     return 0
 
 

@@ -32,13 +32,20 @@ def _samples(report: dict, label: str) -> dict:
 
 
 def training_summary(curves: dict) -> dict:
-    """Last logged step and the mean training errors over the last 10 % of the log."""
-    pos, yaw = final_iteration(curves, "train/pos_err_m"), final_iteration(curves, "train/yaw_err_deg")
-    return {
-        "steps": int(pos[0][-1]) + 1,
-        "train_pos_err_m": mean_over_last(pos),
-        "train_yaw_err_deg": mean_over_last(yaw),
-    }
+    """Last logged step and the mean training errors over the last 10 % of the log (None where a run
+    logged no pose errors, e.g. a BEV stage, or has no log at all)."""
+    out: dict = {"steps": None, "train_pos_err_m": None, "train_yaw_err_deg": None}
+    if curves:
+        out["steps"] = max(int(steps[-1]) for steps, _ in curves.values()) + 1
+    if has_pose_errors(curves):
+        pos, yaw = final_iteration(curves, "train/pos_err_m"), final_iteration(curves, "train/yaw_err_deg")
+        out["train_pos_err_m"], out["train_yaw_err_deg"] = mean_over_last(pos), mean_over_last(yaw)
+    return out
+
+
+def has_pose_errors(curves: dict) -> bool:
+    """Whether a training log has the per-iteration position and yaw errors the figure draws."""
+    return all(any(k.startswith(f"{p}/") for k in curves) for p in ("train/pos_err_m", "train/yaw_err_deg"))
 
 
 def _verdict(d: dict, what: str) -> str:
@@ -74,14 +81,15 @@ def _summary_lines(evals: dict[str, dict], logs: dict[str, dict]) -> list[str]:
     ]
     for label, curves in logs.items():
         s, smp = training_summary(curves), evals[label].get("samples")
+        steps, pos, yaw = (
+            "-" if s[k] is None else fmt.format(s[k])
+            for k, fmt in (("steps", "{}"), ("train_pos_err_m", "{:.2f}"), ("train_yaw_err_deg", "{:.2f}"))
+        )
         ape = aoe = "-"
         if smp:
             ape = "{:.2f} - {:.2f}".format(*scene_bootstrap(smp["position_m"], smp["scene"]))
             aoe = "{:.2f} - {:.2f}".format(*scene_bootstrap(smp["orientation_deg"], smp["scene"]))
-        lines.append(
-            f"| {label} | {s['steps']} | {s['train_pos_err_m']:.2f} | {s['train_yaw_err_deg']:.2f} "
-            f"| {ape} | {aoe} |"
-        )
+        lines.append(f"| {label} | {steps} | {pos} | {yaw} | {ape} | {aoe} |")
     return lines
 
 
@@ -91,10 +99,13 @@ def benchmark_report(
     curves: list[str] | None = None,
     compare: list[tuple[str, str]] | None = None,
 ) -> Path:
-    """Write ``OUT/results.md`` (every run) and ``OUT/convergence.png`` (the runs in ``curves``).
+    """Write ``OUT/results.md`` (every run) and ``OUT/convergence.png`` (the runs in ``curves``, or all
+    that logged training pose errors; none: no figure).
 
-    Each run directory holds the training log and ``eval.json``; ``compare`` lists (A, B) pairs whose
-    paired differences are tabled. Returns the Markdown file.
+    Each run directory holds ``eval.json`` and, for a training run, its log; a directory with only an
+    evaluation (a shipped checkpoint's) or a log without pose errors (a BEV stage) is tabled and
+    compared, with "-" for what it did not log, and left out of the figure. ``compare`` lists (A, B)
+    pairs whose paired differences are tabled. Returns the Markdown file.
     """
     out_dir = Path(out_dir)
     unknown = (set(curves or []) | {x for pair in compare or [] for x in pair}) - set(runs)
@@ -102,7 +113,12 @@ def benchmark_report(
         raise InputError(f"--curves/--compare name runs that are not reported: {sorted(unknown)}")
     evals, logs = {}, {}
     for label, run in runs.items():
-        evals[label], logs[label] = _read_eval(Path(run)), read_training_log(run)
+        evals[label] = _read_eval(Path(run))
+        has_log = any(Path(run).glob("csv/version_*/metrics.csv"))
+        logs[label] = read_training_log(run) if has_log else {}
+    undrawable = [k for k in curves or [] if not has_pose_errors(logs[k])]
+    if undrawable:
+        raise InputError(f"--curves: {undrawable} logged no training pose errors to draw")
     sizes = sorted({r["n"] for r in evals.values()})
     rows = dict(evals)
     # Evaluations fix the priors per sample, so every run of a split shares them.
@@ -123,7 +139,12 @@ def benchmark_report(
             "the noise of this validation set."
         )
     out_dir.mkdir(parents=True, exist_ok=True)
-    convergence_figure({k: logs[k] for k in (curves or runs)}, out_dir / "convergence.png")
+    drawn = {k: logs[k] for k in (curves or runs) if has_pose_errors(logs[k])}
+    figure = out_dir / "convergence.png"
+    if drawn:
+        convergence_figure(drawn, figure)
+    else:  # a figure of earlier runs left there would pass for these runs'
+        figure.unlink(missing_ok=True)
     md = out_dir / "results.md"
     with atomic_path(md) as tmp:
         tmp.write_text("\n".join(lines) + "\n")

@@ -141,7 +141,14 @@ def test_report_pairs_a_bev_stage_with_an_evaluation_that_has_no_training_log(tm
     assert "| shipped | - | - | - | 3.10 - 3.10 | 1.50 - 1.50 |" in text
     assert "| BEV vs shipped | -1.00 [-1.00, -1.00]" in text
     assert not (out / "convergence.png").exists()  # nothing to draw, and no stale figure passes for it
+    assert (out / "bev_convergence.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"  # the BEV stage's own
     assert main(["report", f"B={bev}", f"S={shipped}", "--out", str(out)]) == 0
-    assert "no run logged pose errors to draw" in capsys.readouterr().out
+    assert (
+        capsys.readouterr()
+        .out.rstrip()
+        .endswith(f"wrote {out / 'results.md'}, {out / 'bev_convergence.png'}")
+    )
+    benchmark_report({"shipped": shipped}, out)
+    assert not (out / "bev_convergence.png").exists()
     with pytest.raises(InputError, match=r"--curves: \['shipped'\] logged no training pose errors"):
         benchmark_report({"BEV": bev, "shipped": shipped}, out, curves=["shipped"])

@@ -67,8 +67,8 @@ def _report(args: argparse.Namespace) -> int:
         runs[label] = run
     md = benchmark_report(runs, args.out, args.curves, [tuple(c) for c in args.compare or []])
     print(md.read_text(), end="")
-    figure = md.parent / "convergence.png"
-    print(f"wrote {md}" + (f" and {figure}" if figure.is_file() else " (no run logged pose errors to draw)"))
+    figures = [f for f in (md.parent / "convergence.png", md.parent / "bev_convergence.png") if f.is_file()]
+    print(f"wrote {', '.join(map(str, [md, *figures]))}")
     return 0
 
 

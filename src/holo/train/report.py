@@ -9,7 +9,13 @@ from pathlib import Path
 from holo.errors import InputError
 from holo.files import atomic_path
 from holo.metrics import markdown_table, paired_difference, scene_bootstrap
-from holo.viz.training import convergence_figure, final_iteration, mean_over_last, read_training_log
+from holo.viz.training import (
+    bev_figure,
+    convergence_figure,
+    final_iteration,
+    mean_over_last,
+    read_training_log,
+)
 
 #: File a run's evaluation is read from (``holo eval ... --json RUN_DIR/eval.json``).
 EVAL_FILE = "eval.json"
@@ -99,8 +105,9 @@ def benchmark_report(
     curves: list[str] | None = None,
     compare: list[tuple[str, str]] | None = None,
 ) -> Path:
-    """Write ``OUT/results.md`` (every run) and ``OUT/convergence.png`` (the runs in ``curves``, or all
-    that logged training pose errors; none: no figure).
+    """Write ``OUT/results.md`` (every run), ``OUT/convergence.png`` (the runs in ``curves``, or all
+    that logged training pose errors; none: no figure) and, for BEV-stage runs (a BEV loss, no pose
+    errors), ``OUT/bev_convergence.png``: their BEV loss and validation IoU.
 
     Each run directory holds ``eval.json`` and, for a training run, its log; a directory with only an
     evaluation (a shipped checkpoint's) or a log without pose errors (a BEV stage) is tabled and
@@ -145,6 +152,12 @@ def benchmark_report(
         convergence_figure(drawn, figure)
     else:  # a figure of earlier runs left there would pass for these runs'
         figure.unlink(missing_ok=True)
+    bev_stages = {k: (c, 0) for k, c in logs.items() if "train/bce_bev" in c and not has_pose_errors(c)}
+    bev_png = out_dir / "bev_convergence.png"
+    if bev_stages:
+        bev_figure(bev_stages, bev_png)
+    else:
+        bev_png.unlink(missing_ok=True)
     md = out_dir / "results.md"
     with atomic_path(md) as tmp:
         tmp.write_text("\n".join(lines) + "\n")

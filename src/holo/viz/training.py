@@ -125,7 +125,8 @@ def bev_figure(
         ax.set_xlabel("step")
         ax.grid(alpha=0.3)
     ax_loss.legend(fontsize=8)
-    ax_iou.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.18), ncol=2)
+    if ax_iou.get_legend_handles_labels()[0]:  # runs validated at least once
+        ax_iou.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.18), ncol=2)
     if title:
         fig.suptitle(title)
     fig.tight_layout()

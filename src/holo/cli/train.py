@@ -57,7 +57,7 @@ def _eval(args: argparse.Namespace) -> int:
 
 def _report(args: argparse.Namespace) -> int:
     from holo.errors import InputError
-    from holo.train.report import benchmark_report
+    from holo.train.report import FIGURES, benchmark_report
 
     runs = {}
     for item in args.runs:
@@ -67,7 +67,7 @@ def _report(args: argparse.Namespace) -> int:
         runs[label] = run
     md = benchmark_report(runs, args.out, args.curves, [tuple(c) for c in args.compare or []])
     print(md.read_text(), end="")
-    figures = [f for f in (md.parent / "convergence.png", md.parent / "bev_convergence.png") if f.is_file()]
+    figures = [md.parent / f for f in FIGURES if (md.parent / f).is_file()]
     print(f"wrote {', '.join(map(str, [md, *figures]))}")
     return 0
 

@@ -19,6 +19,8 @@ from holo.viz.training import (
 
 #: File a run's evaluation is read from (``holo eval ... --json RUN_DIR/eval.json``).
 EVAL_FILE = "eval.json"
+#: Figures ``benchmark_report`` writes beside results.md: pose-error curves, BEV-stage curves.
+FIGURES = ("convergence.png", "bev_convergence.png")
 
 
 def _read_eval(run_dir: Path) -> dict:
@@ -120,9 +122,7 @@ def benchmark_report(
         raise InputError(f"--curves/--compare name runs that are not reported: {sorted(unknown)}")
     evals, logs = {}, {}
     for label, run in runs.items():
-        evals[label] = _read_eval(Path(run))
-        has_log = any(Path(run).glob("csv/version_*/metrics.csv"))
-        logs[label] = read_training_log(run) if has_log else {}
+        evals[label], logs[label] = _read_eval(Path(run)), read_training_log(run, required=False)
     undrawable = [k for k in curves or [] if not has_pose_errors(logs[k])]
     if undrawable:
         raise InputError(f"--curves: {undrawable} logged no training pose errors to draw")
@@ -147,17 +147,12 @@ def benchmark_report(
         )
     out_dir.mkdir(parents=True, exist_ok=True)
     drawn = {k: logs[k] for k in (curves or runs) if has_pose_errors(logs[k])}
-    figure = out_dir / "convergence.png"
-    if drawn:
-        convergence_figure(drawn, figure)
-    else:  # a figure of earlier runs left there would pass for these runs'
-        figure.unlink(missing_ok=True)
     bev_stages = {k: (c, 0) for k, c in logs.items() if "train/bce_bev" in c and not has_pose_errors(c)}
-    bev_png = out_dir / "bev_convergence.png"
-    if bev_stages:
-        bev_figure(bev_stages, bev_png)
-    else:
-        bev_png.unlink(missing_ok=True)
+    for name, draw, these in ((FIGURES[0], convergence_figure, drawn), (FIGURES[1], bev_figure, bev_stages)):
+        if these:
+            draw(these, out_dir / name)
+        else:  # a figure of earlier runs left there would pass for these runs'
+            (out_dir / name).unlink(missing_ok=True)
     md = out_dir / "results.md"
     with atomic_path(md) as tmp:
         tmp.write_text("\n".join(lines) + "\n")

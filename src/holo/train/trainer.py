@@ -146,14 +146,12 @@ def load_init_weights(
     }
     try:
         if modules is None:
-            missing, _ = module.load_state_dict(state, strict=not new)
-            if new:
-                unexpected = sorted(set(state) - set(module.state_dict()))
-                if unexpected:
-                    raise RuntimeError(f"unexpected weights {unexpected[:5]}")
-                lacking = [k for k in missing if not any(k.startswith(f"model.{p}") for p in new)]
-                if lacking:
-                    raise RuntimeError(f"missing weights {lacking[:5]} (not under train.init_new)")
+            missing, unexpected = module.load_state_dict(state, strict=not new)
+            if unexpected:
+                raise RuntimeError(f"unexpected weights {sorted(unexpected)[:5]}")
+            lacking = [k for k in missing if not any(k.startswith(f"model.{p}") for p in new)]
+            if lacking:
+                raise RuntimeError(f"missing weights {lacking[:5]} (not under train.init_new)")
             return
         for name in modules:
             sub = submodule(module.model, name, "train.init_modules")

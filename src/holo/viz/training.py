@@ -15,14 +15,17 @@ from holo.viz.common import plt, save_figure
 Curve = tuple[np.ndarray, np.ndarray]  # (steps, values), steps increasing
 
 
-def read_training_log(run_dir: str | Path) -> dict[str, Curve]:
+def read_training_log(run_dir: str | Path, required: bool = True) -> dict[str, Curve]:
     """Every metric a run logged (``RUN_DIR/csv/version_*/metrics.csv``), as (steps, values) per name.
 
-    A resumed run writes a new version; where versions overlap, the later one's values win.
+    A resumed run writes a new version; where versions overlap, the later one's values win. A folder
+    without a log is an error, or with ``required=False`` an empty log (an evaluation-only folder).
     """
     files = sorted(
         Path(run_dir).glob("csv/version_*/metrics.csv"), key=lambda p: int(p.parent.name.split("_")[1])
     )
+    if not files and not required:
+        return {}
     if not files:
         raise InputError(f"{run_dir}: no training log (expected csv/version_*/metrics.csv)")
     merged: dict[str, dict[int, float]] = {}

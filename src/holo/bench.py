@@ -25,6 +25,7 @@ from holo.config import grids
 from holo.data.batch import camera_inputs
 from holo.geometry import SE2, homography_to_corners, relative_pose_to_homography
 from holo.models import build_model
+from holo.models.pose_volume import batch_prior_yaw
 
 
 def synthetic_batch(cfg: DictConfig, device: torch.device, batch_size: int = 1) -> dict[str, torch.Tensor]:
@@ -175,7 +176,7 @@ def stage_latency(
     with torch.inference_mode():
         if hasattr(model, "search"):  # the template matcher: BEV source, then the exhaustive search
             prob, _ = model.bev_probabilities(batch)
-            out["exhaustive search"] = ms(lambda: model.search(prob, batch["map"]))
+            out["exhaustive search"] = ms(lambda: model.search(prob, batch["map"], batch_prior_yaw(batch)))
             out["whole model"] = ms(lambda: model(batch))
             return out
         bev = model.bev
@@ -192,7 +193,9 @@ def stage_latency(
         phi_bev, _ = bev(batch)
         phi_map, _ = model.map_encoder(batch["map"])
         if hasattr(model, "volume"):  # learned exhaustive matching (orienternet)
-            out["pose volume (all yaws x shifts)"] = ms(lambda: model.scores(phi_bev, phi_map))
+            out["pose volume (all yaws x shifts)"] = ms(
+                lambda: model.scores(phi_bev, phi_map, batch_prior_yaw(batch))
+            )
             out["whole model"] = ms(lambda: model(batch))
             return out
         est = model.estimator
@@ -202,7 +205,7 @@ def stage_latency(
             )
         if getattr(model, "coarse", None) is not None:
             prob = batch["bev_target"] if bev.mode == "oracle" else torch.sigmoid(bev(batch)[1])
-            out["coarse search"] = ms(lambda: model.coarse.search(prob, batch["map"]))
+            out["coarse search"] = ms(lambda: model.coarse.search(prob, batch["map"], batch_prior_yaw(batch)))
         out["pose estimator (all iterations)"] = ms(lambda: est(phi_bev, phi_map))
         out["whole model"] = ms(lambda: model(batch))
     return out

@@ -123,6 +123,22 @@ def test_fitted_class_models_recover_the_world():
     assert building.probs[0] > 0.9 and building.probs[1] < 0.05 and 0 < road.marginal < 0.5
 
 
+def test_the_batch_prior_orients_the_box_support():
+    """With ``pose_prior`` in the batch the search keeps to the prior's square of world offsets: a pose
+    (28, 28) m ahead-left of a north-east prior is 39.6 m north of it, which no ±30 m prior allows."""
+    bev, map_grid = GridSpec(128, 128, 0.5), GridSpec(128, 128, 1.0)
+    rel = [*POSES, (28.0, 28.0, 0.1)]
+    batch = _batch(World(0), bev, map_grid, rel)
+    batch["pose_prior"] = torch.tensor([[0.0, 0.0, 0.0]] * 3 + [[0.0, 0.0, math.pi / 4]], dtype=torch.float64)
+    gt = batch["pose_gt_tile"]
+    for support in ("box", "disk"):
+        out = TemplateMatcher(bev, map_grid, 30.0, 30.0, support=support, **EXACT)(batch)
+        err = (out["pose_tile"][0][:, :2] - gt[:, :2]).norm(dim=-1)
+        assert (err[:3] < map_grid.mpp).all()  # world offsets within ±30 m: found either way
+        assert bool(err[3] < map_grid.mpp) is (support == "disk")
+        assert bool(torch.isfinite(out["score"]).all())
+
+
 def test_prior_yaw_near_pi_wraps_in_the_world_pose():
     """The search is relative to the prior; the world pose prior ∘ estimate wraps across ±pi."""
     bev, map_grid = GridSpec(128, 128, 0.5), GridSpec(128, 128, 1.0)
@@ -183,6 +199,9 @@ def test_builds_from_the_config_and_follows_the_output_contract():
 def test_config_errors_name_the_field():
     cfg = load_config("template_oracle.yaml", **{"model.bev_input": "camera"})
     with pytest.raises(InputError, match="bev_checkpoint"):
+        build_model(cfg)
+    cfg = load_config("template_oracle.yaml", **{"model.template.support": "square"})
+    with pytest.raises(InputError, match="model.template: pose search: support must be one of box, disk"):
         build_model(cfg)
     cfg = load_config("template_oracle.yaml", **{"model.template.road.probs": [0.9, 0.1]})
     with pytest.raises(InputError, match="probs"):

@@ -177,7 +177,9 @@ class SearchSection:
     rings_m: list[float] = field(default_factory=list)  # range rings with their own class models
     yaw_step_deg: float = 1.0
     yaw_margin_deg: float = 3.0  # searched beyond the prior's yaw range
-    translation_margin_m: float = 3.0  # and beyond its translation range
+    # Beyond the prior's translation range: 1 m keeps the truth's nearest cell of a 1 m map a candidate.
+    translation_margin_m: float = 1.0
+    support: str = "box"  # box: world offsets within ±noise_m per axis (holo's priors); disk: any heading
     yaw_chunk: int = 16  # yaws correlated at once (memory)
     visible_m: float | None = None  # BEV pixels farther from the ego are unknown (null: all seen)
 
@@ -203,7 +205,8 @@ class OrienterNetSection:
 
     yaw_step_deg: float = 2.0
     yaw_margin_deg: float = 3.0
-    translation_margin_m: float = 3.0
+    translation_margin_m: float = 1.0
+    support: str = "box"  # as model.template.support
     yaw_chunk: int = 16
     match_dim: int = 8
     temperature: float = 10.0

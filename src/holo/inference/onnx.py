@@ -11,6 +11,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from holo.config import from_container, grids
 from holo.errors import InputError
+from holo.models.pose_volume import batch_prior_yaw
 
 #: The ONNX metadata keys ``holo.export`` writes: the experiment config (YAML) and the graph's kind.
 CONFIG_KEY, KIND_KEY = "holo_config", "holo_graph"
@@ -71,7 +72,9 @@ class OnnxModel:
                 "homography": list(hs.unbind(1)),
             }
         logits = outs[0]
-        pose, score, margin = self.search.search(torch.sigmoid(logits), batch["map"].float().cpu())
+        pose, score, margin = self.search.search(
+            torch.sigmoid(logits), batch["map"].float().cpu(), batch_prior_yaw(batch)
+        )
         return {
             **self.search.estimate(pose, score),
             "bev_logits": logits,

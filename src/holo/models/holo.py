@@ -24,6 +24,7 @@ from holo.models.holo_ca import CrossAttentionEstimator
 from holo.models.homography_head import pose_state
 from holo.models.map_encoder import MapEncoder
 from holo.models.orienternet import build_orienternet
+from holo.models.pose_volume import batch_prior_yaw
 from holo.models.template import build_template, margin_confidence
 
 MODEL_NAMES = ("holo", "holo_ca", "template", "orienternet")
@@ -58,7 +59,7 @@ class HOLO(nn.Module):
             # Coarse-to-fine: an exhaustive search of this model's BEV probabilities (the true masks for
             # the oracle) over the tile gives the estimate the iterations start from.
             prob = batch["bev_target"] if self.bev.mode == "oracle" else torch.sigmoid(bev_logits.detach())
-            init, score, margin = self.coarse.search(prob.float(), batch["map"])
+            init, score, margin = self.coarse.search(prob.float(), batch["map"], batch_prior_yaw(batch))
         if init is not None and self.coarse_iterations == 0 and not self.training:
             # The search's estimate is final: the map encoder and estimator would run for nothing. The
             # map belief reported is the search's, as for model.name=template.

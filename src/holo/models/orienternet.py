@@ -28,7 +28,7 @@ from holo.errors import InputError
 from holo.geometry import SE2, GridSpec, homography_to_corners, relative_pose_to_homography
 from holo.models.bev import BEVPerception, check_inputs
 from holo.models.map_encoder import MapEncoder
-from holo.models.pose_volume import PoseVolume, volume_nll
+from holo.models.pose_volume import PoseVolume, batch_prior_yaw, volume_nll
 
 #: Radius (map cells) of the neighbourhood of the best candidate whose probability is the confidence.
 CONFIDENCE_RADIUS_PX = 3
@@ -58,8 +58,10 @@ class OrienterNet(nn.Module):
     def check_batch(self, batch: dict[str, torch.Tensor]) -> None:
         check_inputs(batch, self.bev, self.bev_grid, self.map_grid)
 
-    def scores(self, phi_bev: torch.Tensor, phi_map: torch.Tensor) -> torch.Tensor:
-        """Features -> S [B, n_yaw, 2r+1, 2r+1] (-inf off the searched disk)."""
+    def scores(
+        self, phi_bev: torch.Tensor, phi_map: torch.Tensor, prior_yaw: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """Features -> S [B, n_yaw, 2r+1, 2r+1] (-inf outside the support; ``prior_yaw`` [B] orients a box)."""
         f = self.bev_head(phi_bev.float())
         feat, conf = F.normalize(f[:, :-1], dim=1), torch.sigmoid(f[:, -1:])
         m = F.normalize(self.map_head(phi_map.float()), dim=1)
@@ -68,14 +70,14 @@ class OrienterNet(nn.Module):
         # Σ c in map cells: the template samples one BEV point per map cell.
         area = conf.sum((1, 2, 3)) * (self.bev_grid.mpp / self.map_grid.mpp) ** 2
         return self.volume.mask(
-            corr * (self.log_temperature.exp() / area.clamp(min=1.0))[:, None, None, None]
+            corr * (self.log_temperature.exp() / area.clamp(min=1.0))[:, None, None, None], prior_yaw
         )
 
     def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, Any]:
         self.check_batch(batch)
         phi_bev, bev_logits = self.bev(batch)
         phi_map, map_logits = self.map_encoder(batch["map"])
-        score = self.scores(phi_bev, phi_map)
+        score = self.scores(phi_bev, phi_map, batch_prior_yaw(batch))
         log_volume = torch.log_softmax(score.flatten(1), 1).view_as(score)
         pose, best, _ = self.volume.refine(log_volume.detach())
         h = relative_pose_to_homography(SE2(pose.double()), self.bev_grid, self.map_grid).float()
@@ -126,6 +128,7 @@ def build_orienternet(
             yaw_margin_deg=o.yaw_margin_deg,
             translation_margin_m=o.translation_margin_m,
             yaw_chunk=o.yaw_chunk,
+            support=o.support,
         )
         return OrienterNet(
             bev,

@@ -7,8 +7,10 @@ map source over every integer translation at once, by FFT, and the channels are 
 
     V[k, i, j] = Σ_c Σ_u map_c(u + s_ij) · tpl_c,k(u),
 
-for yaw k and shift s_ij (rows: v, columns: u, in map pixels). Candidates off the disk that holds every
-offset of the prior are -inf. ``refine`` reads the best candidate with parabolic sub-pixel / sub-step
+for yaw k and shift s_ij (rows: v, columns: u, in map pixels). Candidates outside the prior's support are
+-inf: the square of world-axis offsets within ±noise_m that ``holo.data.priors`` draws from (``support:
+box``, which needs the prior's yaw to orient it in the heading-up tile), or the disk that holds that square
+at any yaw (``disk``, and ``box`` without the prior's yaw). ``refine`` reads the best candidate with parabolic sub-pixel / sub-step
 refinement; ``cell_of`` maps a pose to its candidate (for a likelihood loss over the volume).
 """
 
@@ -64,9 +66,15 @@ def _parabola(s_minus: torch.Tensor, s0: torch.Tensor, s_plus: torch.Tensor) -> 
     return torch.where(ok, off.clamp(-0.5, 0.5), torch.zeros_like(off))
 
 
+#: The supports a search can be restricted to (``model.template.support`` etc.).
+SUPPORTS = ("box", "disk")
+
+
 class PoseVolume(nn.Module):
     """Candidate poses of a BEV grid over a map tile: yaws within ±(noise_deg + yaw_margin_deg) of the
-    prior at ``yaw_step_deg``, every map-pixel shift within ``noise_m·√2 + translation_margin_m``."""
+    prior at ``yaw_step_deg``; map-pixel shifts whose world offset lies within ±(noise_m +
+    translation_margin_m) per axis and within the disk below (``support='box'``, given the prior's yaw), or
+    within ``noise_m·√2 + translation_margin_m`` of the prior (``'disk'``, or no prior yaw)."""
 
     def __init__(
         self,
@@ -78,10 +86,15 @@ class PoseVolume(nn.Module):
         yaw_margin_deg: float = SearchSection.yaw_margin_deg,
         translation_margin_m: float = SearchSection.translation_margin_m,
         yaw_chunk: int = SearchSection.yaw_chunk,
+        support: str = SearchSection.support,
     ) -> None:
         super().__init__()
         if not yaw_step_deg > 0 or yaw_margin_deg < 0 or translation_margin_m < 0 or yaw_chunk < 1:
             raise InputError("pose search: yaw_step_deg must be > 0, margins >= 0, yaw_chunk >= 1")
+        if support not in SUPPORTS:
+            raise InputError(f"pose search: support must be one of {', '.join(SUPPORTS)}, got {support!r}")
+        self.support = support
+        self.half_box_m = noise_m + translation_margin_m
         self.bev_grid, self.map_grid = bev_grid, map_grid
         self.yaw_chunk = yaw_chunk
         self.yaw_step = math.radians(yaw_step_deg)
@@ -162,11 +175,26 @@ class PoseVolume(nn.Module):
             out.append(corr[:, :, rows][:, :, :, cols])
         return torch.cat(out, 0).transpose(0, 1)  # [B, n_yaw, 2r+1, 2r+1]
 
-    def mask(self, score: torch.Tensor) -> torch.Tensor:
-        """Scores [B, n_yaw, 2r+1, 2r+1] with the candidates off the searched disk set to -inf."""
-        sv = torch.arange(-self.shift_px, self.shift_px + 1, device=score.device)
-        dist = torch.hypot(sv[:, None].float(), sv[None, :].float()) * self.map_grid.mpp
-        return score.masked_fill(dist > self.radius_m + 1e-6, float("-inf"))
+    def outside(self, prior_yaw: torch.Tensor | None, device: torch.device) -> torch.Tensor:
+        """[B or 1, 1, 2r+1, 2r+1] True for the shifts outside the support (see the class).
+
+        ``prior_yaw`` [B] is the prior's world yaw (the tile's heading): the offset of shift (i, j),
+        forward f = -(i - r)·mpp and left l = -(j - r)·mpp in the tile, is R(prior_yaw)·(f, l) in the world.
+        """
+        sv = torch.arange(-self.shift_px, self.shift_px + 1, device=device, dtype=torch.float64)
+        f, l = -sv[:, None] * self.map_grid.mpp, -sv[None, :] * self.map_grid.mpp
+        off_disk = (torch.hypot(f, l) > self.radius_m + 1e-6)[None, None]
+        if self.support == "disk" or prior_yaw is None:
+            return off_disk
+        c = torch.cos(prior_yaw.to(device, torch.float64))[:, None, None, None]
+        s = torch.sin(prior_yaw.to(device, torch.float64))[:, None, None, None]
+        east, north = c * f - s * l, s * f + c * l
+        # The disk cuts the margin's corners only: the prior's own square lies inside it.
+        return off_disk | (torch.maximum(east.abs(), north.abs()) > self.half_box_m + 1e-6)
+
+    def mask(self, score: torch.Tensor, prior_yaw: torch.Tensor | None = None) -> torch.Tensor:
+        """Scores [B, n_yaw, 2r+1, 2r+1] with the candidates outside the support set to -inf."""
+        return score.masked_fill(self.outside(prior_yaw, score.device), float("-inf"))
 
     def refine(self, score: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Best candidate with parabolic sub-pixel / sub-step refinement.
@@ -217,6 +245,12 @@ class PoseVolume(nn.Module):
         inside = (k >= 0) & (k < n_yaw) & (i >= 0) & (i < ns) & (j >= 0) & (j < ns)
         idx = (k.clamp(0, n_yaw - 1) * ns + i.clamp(0, ns - 1)) * ns + j.clamp(0, ns - 1)
         return idx, inside
+
+
+def batch_prior_yaw(batch: dict) -> torch.Tensor | None:
+    """The prior's world yaw [B] that orients a ``box`` support, None where the batch has no ``pose_prior``."""
+    prior = batch.get("pose_prior")
+    return None if prior is None else prior[:, 2]
 
 
 def volume_nll(log_volume: torch.Tensor, volume: PoseVolume, pose_gt_tile: torch.Tensor) -> torch.Tensor:

@@ -40,7 +40,7 @@ from holo.geometry import GridSpec, apply_homography
 from holo.models.bev import build_bev, check_inputs
 from holo.models.estimator import stack_states
 from holo.models.homography_head import pose_state
-from holo.models.pose_volume import PoseVolume, volume_nll
+from holo.models.pose_volume import PoseVolume, batch_prior_yaw, volume_nll
 
 #: Clamp of probabilities before logs, so 0/1 oracle masks give finite logits.
 EPS = 1e-4
@@ -114,6 +114,7 @@ class TemplateMatcher(PoseVolume):
         yaw_chunk: int = SearchSection.yaw_chunk,
         bev: nn.Module | None = None,
         visible_m: float | None = SearchSection.visible_m,
+        support: str = SearchSection.support,
     ) -> None:
         try:
             super().__init__(
@@ -125,6 +126,7 @@ class TemplateMatcher(PoseVolume):
                 yaw_margin_deg,
                 translation_margin_m,
                 yaw_chunk,
+                support,
             )
         except InputError as exc:
             raise InputError(f"model.template: {exc}") from exc
@@ -268,9 +270,11 @@ class TemplateMatcher(PoseVolume):
         else:
             check_inputs(batch, self.bev, self.bev_grid, self.map_grid)
 
-    def scores(self, bev_prob: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
-        """LLR of every candidate: [B, n_yaw, 2r+1, 2r+1] (rows: shift in v, columns: in u); -inf off the
-        disk. ``q`` [B, R, 2, Hm, Wm] from ``map_probabilities``."""
+    def scores(
+        self, bev_prob: torch.Tensor, q: torch.Tensor, prior_yaw: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """LLR of every candidate: [B, n_yaw, 2r+1, 2r+1] (rows: shift in v, columns: in u); -inf outside
+        the support (``prior_yaw`` [B] orients a box). ``q`` [B, R, 2, Hm, Wm] from ``map_probabilities``."""
         pi = torch.tensor(
             [[cm.marginal for cm in models] for models in self.ring_models], dtype=q.dtype, device=q.device
         )[None, :, :, None, None]
@@ -279,10 +283,17 @@ class TemplateMatcher(PoseVolume):
         b = (torch.log1p(-qc) - torch.log1p(-pi)).sum(2, keepdim=True)
         # Per ring, BEV channels p_road, p_building, footprint against A_road, A_building, Σ B: the
         # footprint multiplies p in the resampling (zero padding), so one grid_sample gives p * fp and fp.
-        return self.mask(self.correlate(self._prefilter(bev_prob), torch.cat([a, b], 2).flatten(1, 2)))
+        return self.mask(
+            self.correlate(self._prefilter(bev_prob), torch.cat([a, b], 2).flatten(1, 2)), prior_yaw
+        )
 
     def posterior_nll(
-        self, bev_prob: torch.Tensor, map_input: torch.Tensor, pose_gt_tile: torch.Tensor, temperature: float
+        self,
+        bev_prob: torch.Tensor,
+        map_input: torch.Tensor,
+        pose_gt_tile: torch.Tensor,
+        temperature: float,
+        prior_yaw: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Mean NLL of the true poses' cells under the search's posterior softmax(LLR / temperature) over
         all candidates; differentiable in ``bev_prob`` (``train.stage=search`` trains the BEV with it)."""
@@ -290,17 +301,19 @@ class TemplateMatcher(PoseVolume):
             raise InputError(f"loss.search_temperature must be > 0, got {temperature}")
         with torch.autocast(device_type=map_input.device.type, enabled=False):
             q = self.map_probabilities(map_input[:, :2])
-            llr = self.scores(bev_prob.float(), q) / temperature
+            llr = self.scores(bev_prob.float(), q, prior_yaw) / temperature
             return volume_nll(torch.log_softmax(llr.flatten(1), 1).view_as(llr), self, pose_gt_tile)
 
     @torch.no_grad()
     def search(
-        self, bev_prob: torch.Tensor, map_input: torch.Tensor
+        self, bev_prob: torch.Tensor, map_input: torch.Tensor, prior_yaw: torch.Tensor | None = None
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """BEV probabilities [B, 2, Hb, Wb] and map input [B, 2, Hm, Wm] -> (relative pose [B, 3], LLR [B],
-        margin [B]); see ``refine``. Non-differentiable; also the coarse stage of HOLO (``model.coarse``)."""
+        """BEV probabilities [B, 2, Hb, Wb], map input [B, 2, Hm, Wm] and the prior's world yaw [B] (None:
+        the disk support) -> (relative pose [B, 3], LLR [B], margin [B]); see ``refine``.
+        Non-differentiable; also the coarse stage of HOLO (``model.coarse``)."""
         with torch.autocast(device_type=map_input.device.type, enabled=False):
-            return self.refine(self.scores(bev_prob.float(), self.map_probabilities(map_input[:, :2])))
+            q = self.map_probabilities(map_input[:, :2])
+            return self.refine(self.scores(bev_prob.float(), q, prior_yaw))
 
     def map_logits(self, map_input: torch.Tensor) -> torch.Tensor:
         """[B, 2, Hm, Wm] logits of the search's belief P(class | map) (nearest ring), for the map IoU."""
@@ -317,7 +330,7 @@ class TemplateMatcher(PoseVolume):
     def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, Any]:
         self.check_batch(batch)
         bev_prob, bev_logits = self.bev_probabilities(batch)
-        pose, best, margin = self.search(bev_prob, batch["map"])
+        pose, best, margin = self.search(bev_prob, batch["map"], batch_prior_yaw(batch))
         return {
             **self.estimate(pose, best),
             "bev_logits": bev_logits,
@@ -438,4 +451,5 @@ def build_template(
         yaw_chunk=t.yaw_chunk,
         bev=bev,
         visible_m=t.visible_m,
+        support=t.support,
     )

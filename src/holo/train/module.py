@@ -14,6 +14,7 @@ from holo.errors import HoloError, InputError
 from holo.inference import confidence_from_iterates, world_poses
 from holo.metrics import IoUAccumulator, LocalizationMetrics, RangeIoU
 from holo.models import build_loss, build_model
+from holo.models.pose_volume import batch_prior_yaw
 
 #: bev: camera BEV segmentation only (a cheaper first stage); search: the camera BEV trained through the
 #: exhaustive search (``model.coarse``), its BCE plus the search posterior's NLL of the true pose.
@@ -179,6 +180,7 @@ class HoloModule(L.LightningModule):
                     batch["map"],
                     batch["pose_gt_tile"],
                     self.loss.search_temperature,
+                    batch_prior_yaw(batch),
                 )
                 total = total + self.loss.lambda_search * nll
                 terms["search_nll"] = nll.detach()

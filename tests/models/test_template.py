@@ -201,7 +201,7 @@ def test_config_errors_name_the_field():
     with pytest.raises(InputError, match="bev_checkpoint"):
         build_model(cfg)
     cfg = load_config("template_oracle.yaml", **{"model.template.support": "square"})
-    with pytest.raises(InputError, match="model.template: pose search: support must be one of box, disk"):
+    with pytest.raises(InputError, match=r"model\.template: pose search: support must be one of box, disk"):
         build_model(cfg)
     cfg = load_config("template_oracle.yaml", **{"model.template.road.probs": [0.9, 0.1]})
     with pytest.raises(InputError, match="probs"):

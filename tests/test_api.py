@@ -35,7 +35,12 @@ def test_localizer_matches_the_evaluation_pipeline(setup):
     lm = ds.adapter.location_maps(ds.frames[0].location, with_hd=False)
     # The SD map aligned as the dataset aligns it (its recorded drift corrected through offset_m).
     sd = read_osm(lm.osm_path, resolve_origin(lm.origin, lm.offset_m), progress=False)
+    seen = []
+    hook = loc.model.register_forward_pre_hook(lambda _, args: seen.append(args[0]))
     res = loc.localize(imgs, k, r, t, sample["pose_prior"].numpy(), sd)
+    hook.remove()
+    # The model sees the prior's world pose, which orients an exhaustive search's box support.
+    torch.testing.assert_close(seen[0]["pose_prior"], sample["pose_prior"][None])
     assert res.pose.shape == (1, 3) and np.isfinite(res.pose).all()
     assert res.per_iteration.shape == (1, 6, 3) and res.homography.shape == (1, 3, 3)
     assert 0 < res.confidence[0] <= 1

@@ -129,7 +129,14 @@ class Localizer:
                     )
             sample = camera_inputs(rig, k[i], rot[i], trans[i], self.image_size)
             tile = prior_tile(raster, priors[i], self.map_grid, f"the OSM map {raster.bounds}")
-            samples.append({**sample, "map": torch.from_numpy(tile.astype(np.float32))})
+            # The prior's world pose orients the search's box support (holo.models.pose_volume).
+            samples.append(
+                {
+                    **sample,
+                    "map": torch.from_numpy(tile.astype(np.float32)),
+                    "pose_prior": torch.as_tensor(priors[i], dtype=torch.float64),
+                }
+            )
         batch = {key: v.to(self.device) for key, v in default_collate(samples).items()}
         with torch.inference_mode():
             out = self.model(batch)

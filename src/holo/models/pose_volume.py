@@ -7,11 +7,12 @@ map source over every integer translation at once, by FFT, and the channels are 
 
     V[k, i, j] = Σ_c Σ_u map_c(u + s_ij) · tpl_c,k(u),
 
-for yaw k and shift s_ij (rows: v, columns: u, in map pixels). Candidates outside the prior's support are
--inf: the square of world-axis offsets within ±noise_m that ``holo.data.priors`` draws from (``support:
-box``, which needs the prior's yaw to orient it in the heading-up tile), or the disk that holds that square
-at any yaw (``disk``, and ``box`` without the prior's yaw). ``refine`` reads the best candidate with parabolic sub-pixel / sub-step
-refinement; ``cell_of`` maps a pose to its candidate (for a likelihood loss over the volume).
+for yaw k and shift s_ij (rows: v, columns: u, in map pixels). Candidates outside the prior's support
+are -inf: the square of world-axis offsets within ±noise_m that ``holo.data.priors`` draws from
+(``support: box``, which needs the prior's yaw to orient it in the heading-up tile), or the disk that
+holds that square at any yaw (``disk``, and ``box`` without the prior's yaw). ``refine`` reads the best
+candidate with parabolic sub-pixel / sub-step refinement; ``cell_of`` maps a pose to its candidate (for
+a likelihood loss over the volume).
 """
 
 from __future__ import annotations

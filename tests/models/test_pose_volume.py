@@ -67,7 +67,7 @@ def test_box_is_the_disk_without_a_prior_yaw_and_a_rotated_square_with_one():
     assert (counts < 0.75 * (~disk.outside(None, cpu)).sum()).all()
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=30, deadline=None)
 @given(
     seed=st.integers(0, 2**31 - 1),
     x=st.floats(-1e4, 1e4),

@@ -206,7 +206,9 @@ def test_config_errors_name_the_field():
     cfg = load_config("template_oracle.yaml", **{"model.template.road.probs": [0.9, 0.1]})
     with pytest.raises(InputError, match="probs"):
         build_model(cfg)
+    assert build_model(load_config("template_oracle.yaml", **{"model.template.occlusion": True})).occlusion
     model = build_model(load_config("template_oracle.yaml"))
+    assert not model.occlusion
     with pytest.raises(InputError, match="map"):
         model({"map": torch.zeros(1, 2, 64, 64), "bev_target": torch.zeros(1, 2, 128, 128)})
 
@@ -311,6 +313,41 @@ def test_visible_range_ignores_the_bev_beyond_it():
     assert not torch.allclose(a[fin], c[fin], rtol=1e-3)
     with pytest.raises(InputError, match="visible_m"):
         TemplateMatcher(bev, map_grid, 30.0, 30.0, visible_m=0.0)
+
+
+def test_occlusion_ignores_what_the_cameras_cannot_see():
+    """``occlusion``: the oracle's pixels hidden behind its buildings do not count, whatever they hold;
+    the pixels seen do."""
+    bev, map_grid = GridSpec(128, 128, 0.5), GridSpec(128, 128, 1.0)
+    batch = _batch(World(5), bev, map_grid, POSES[:2])
+    batch["sensor2ego_trans"] = torch.tensor([[1.5, 0.5, 1.5], [0.0, 0.0, 1.6], [1.0, -0.5, 1.5]]).expand(
+        2, -1, -1
+    )
+    occluded = TemplateMatcher(bev, map_grid, 30.0, 30.0, occlusion=True, **EXACT)
+    seen = occluded.footprint(batch)
+    hidden = ~seen[:, None].expand_as(batch["bev_target"])
+    assert hidden.any() and seen.any()
+    noise = torch.rand(batch["bev_target"].shape, generator=torch.Generator().manual_seed(0))
+    other = {**batch, "bev_target": torch.where(hidden, noise, batch["bev_target"])}
+    # The occluders are the buildings of bev_target: keep them, change everything hidden behind them.
+    other["bev_target"][:, 1] = torch.where(
+        hidden[:, 1], batch["bev_target"][:, 1], other["bev_target"][:, 1]
+    )
+    torch.testing.assert_close(occluded.footprint(other), seen)
+    q = occluded.map_probabilities(batch["map"][:, :2])
+    a = occluded.scores(batch["bev_target"], q, footprint=seen)
+    b = occluded.scores(other["bev_target"], q, footprint=seen)
+    fin = torch.isfinite(a)
+    assert torch.allclose(a[fin], b[fin], rtol=1e-5, atol=1e-4)
+    everything = TemplateMatcher(bev, map_grid, 30.0, 30.0, **EXACT)
+    c = everything.scores(other["bev_target"], q)
+    assert not torch.allclose(a[fin], c[fin], rtol=1e-3)
+    out = occluded(other)  # the first pose is found from what is seen (the second is not, in this world)
+    _check_found({"pose_tile": [out["pose_tile"][0][:1]]}, batch["pose_gt_tile"][:1], map_grid, 1.0)
+    with pytest.raises(InputError, match="sensor2ego_trans"):
+        occluded({k: v for k, v in batch.items() if k != "sensor2ego_trans"})
+    with pytest.raises(InputError, match="occlusion"):
+        TemplateMatcher(bev, map_grid, 30.0, 30.0, bev=torch.nn.Identity(), occlusion=True)
 
 
 def test_posterior_nll_is_the_true_cells_log_softmax_and_its_gradient_finds_the_pose():

@@ -189,6 +189,8 @@ class TemplateSection(SearchSection):
     """``model.name: template``: the search alone, on oracle BEV or a camera checkpoint's BEV."""
 
     bev_checkpoint: str | None = None  # a camera holo checkpoint for model.bev_input=camera
+    # Oracle BEV only: pixels that no camera sees past the buildings are unknown (holo.geometry.visibility).
+    occlusion: bool = False
 
 
 @dataclass

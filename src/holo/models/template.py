@@ -32,11 +32,12 @@ from omegaconf import DictConfig, OmegaConf
 from torch import nn
 
 from holo.config import grids
-from holo.config.schema import ClassModelSection, SearchSection
+from holo.config.schema import ClassModelSection, SearchSection, TemplateSection
 from holo.data.batch import check_batch
 from holo.errors import InputError
 from holo.files import read_checkpoint
 from holo.geometry import GridSpec, apply_homography
+from holo.geometry.visibility import camera_visibility
 from holo.models.bev import build_bev, check_inputs
 from holo.models.estimator import stack_states
 from holo.models.homography_head import pose_state
@@ -115,6 +116,7 @@ class TemplateMatcher(PoseVolume):
         bev: nn.Module | None = None,
         visible_m: float | None = SearchSection.visible_m,
         support: str = SearchSection.support,
+        occlusion: bool = TemplateSection.occlusion,
     ) -> None:
         try:
             super().__init__(
@@ -152,6 +154,13 @@ class TemplateMatcher(PoseVolume):
         self.visible_m = None if visible_m is None else float(visible_m)
         self.register_buffer("rings", self._ring_masks(), False)
         self.bev = bev
+        if occlusion and bev is not None:
+            raise InputError(
+                "model.template.occlusion hides what the cameras cannot see of the oracle BEV: it needs "
+                "model.bev_input=oracle (a camera BEV is what the cameras see already)"
+            )
+        #: Oracle BEV only: pixels no camera sees past the true buildings are unknown.
+        self.occlusion = bool(occlusion)
 
     @staticmethod
     def _check_rings(rings_m: tuple[float, ...]) -> None:
@@ -201,12 +210,13 @@ class TemplateMatcher(PoseVolume):
             1,
         )
 
-    def _prefilter(self, bev_prob: torch.Tensor) -> torch.Tensor:
+    def _prefilter(self, bev_prob: torch.Tensor, footprint: torch.Tensor | None = None) -> torch.Tensor:
         """[B, 2, Hb, Wb] -> [B, 3R, Hb, Wb]: per range ring, the probabilities and the footprint inside
-        it, box-filtered to the map resolution."""
+        it, box-filtered to the map resolution. ``footprint`` [B, Hb, Wb] (1: seen) defaults to all seen."""
         # Zero padding: the footprint's edge gets the same blur as the probabilities.
         rings = self.rings.to(bev_prob.device)[None, :, None]  # [1, R, 1, Hb, Wb]
-        src = torch.cat([bev_prob.float(), torch.ones_like(bev_prob[:, :1])], 1)[:, None] * rings
+        fp = torch.ones_like(bev_prob[:, :1]) if footprint is None else footprint[:, None].to(bev_prob)
+        src = torch.cat([bev_prob.float() * fp, fp], 1)[:, None] * rings
         return self.prefilter(src.flatten(1, 2))
 
     @torch.no_grad()
@@ -266,15 +276,21 @@ class TemplateMatcher(PoseVolume):
         """Refuse a batch that does not fit the search (``holo.data.batch``: the contract)."""
         if self.bev is None:
             g, b = self.map_grid, self.bev_grid
-            check_batch(batch, ("map", "bev_target"), Hm=g.height, Wm=g.width, Hb=b.height, Wb=b.width)
+            keys = ("map", "bev_target", "sensor2ego_trans") if self.occlusion else ("map", "bev_target")
+            check_batch(batch, keys, Hm=g.height, Wm=g.width, Hb=b.height, Wb=b.width)
         else:
             check_inputs(batch, self.bev, self.bev_grid, self.map_grid)
 
     def scores(
-        self, bev_prob: torch.Tensor, q: torch.Tensor, prior_yaw: torch.Tensor | None = None
+        self,
+        bev_prob: torch.Tensor,
+        q: torch.Tensor,
+        prior_yaw: torch.Tensor | None = None,
+        footprint: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """LLR of every candidate: [B, n_yaw, 2r+1, 2r+1] (rows: shift in v, columns: in u); -inf outside
-        the support (``prior_yaw`` [B] orients a box). ``q`` [B, R, 2, Hm, Wm] from ``map_probabilities``."""
+        the support (``prior_yaw`` [B] orients a box). ``q`` [B, R, 2, Hm, Wm] from ``map_probabilities``;
+        ``footprint`` [B, Hb, Wb] the BEV pixels seen (None: all)."""
         pi = torch.tensor(
             [[cm.marginal for cm in models] for models in self.ring_models], dtype=q.dtype, device=q.device
         )[None, :, :, None, None]
@@ -284,7 +300,8 @@ class TemplateMatcher(PoseVolume):
         # Per ring, BEV channels p_road, p_building, footprint against A_road, A_building, Σ B: the
         # footprint multiplies p in the resampling (zero padding), so one grid_sample gives p * fp and fp.
         return self.mask(
-            self.correlate(self._prefilter(bev_prob), torch.cat([a, b], 2).flatten(1, 2)), prior_yaw
+            self.correlate(self._prefilter(bev_prob, footprint), torch.cat([a, b], 2).flatten(1, 2)),
+            prior_yaw,
         )
 
     def posterior_nll(
@@ -306,14 +323,19 @@ class TemplateMatcher(PoseVolume):
 
     @torch.no_grad()
     def search(
-        self, bev_prob: torch.Tensor, map_input: torch.Tensor, prior_yaw: torch.Tensor | None = None
+        self,
+        bev_prob: torch.Tensor,
+        map_input: torch.Tensor,
+        prior_yaw: torch.Tensor | None = None,
+        footprint: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """BEV probabilities [B, 2, Hb, Wb], map input [B, 2, Hm, Wm] and the prior's world yaw [B] (None:
-        the disk support) -> (relative pose [B, 3], LLR [B], margin [B]); see ``refine``.
-        Non-differentiable; also the coarse stage of HOLO (``model.coarse``)."""
+        """BEV probabilities [B, 2, Hb, Wb], map input [B, 2, Hm, Wm], the prior's world yaw [B] (None:
+        the disk support) and the BEV pixels seen [B, Hb, Wb] (None: all) -> (relative pose [B, 3],
+        LLR [B], margin [B]); see ``refine``. Non-differentiable; also the coarse stage of HOLO
+        (``model.coarse``)."""
         with torch.autocast(device_type=map_input.device.type, enabled=False):
             q = self.map_probabilities(map_input[:, :2])
-            return self.refine(self.scores(bev_prob.float(), q, prior_yaw))
+            return self.refine(self.scores(bev_prob.float(), q, prior_yaw, footprint))
 
     def map_logits(self, map_input: torch.Tensor) -> torch.Tensor:
         """[B, 2, Hm, Wm] logits of the search's belief P(class | map) (nearest ring), for the map IoU."""
@@ -327,10 +349,20 @@ class TemplateMatcher(PoseVolume):
         out["valid"] = [torch.isfinite(score)]
         return out
 
+    def footprint(self, batch: dict[str, torch.Tensor]) -> torch.Tensor | None:
+        """[B, Hb, Wb] the oracle BEV's pixels that some camera sees past the true buildings
+        (``occlusion``), else None (all seen)."""
+        if not self.occlusion:
+            return None
+        occluders = batch["bev_target"][:, 1] > 0.5
+        return camera_visibility(occluders, batch["sensor2ego_trans"][..., :2], self.bev_grid)
+
     def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, Any]:
         self.check_batch(batch)
         bev_prob, bev_logits = self.bev_probabilities(batch)
-        pose, best, margin = self.search(bev_prob, batch["map"], batch_prior_yaw(batch))
+        pose, best, margin = self.search(
+            bev_prob, batch["map"], batch_prior_yaw(batch), self.footprint(batch)
+        )
         return {
             **self.estimate(pose, best),
             "bev_logits": bev_logits,
@@ -452,4 +484,5 @@ def build_template(
         bev=bev,
         visible_m=t.visible_m,
         support=t.support,
+        occlusion=bool(t.occlusion) if "occlusion" in t else TemplateSection.occlusion,
     )

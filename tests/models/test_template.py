@@ -342,6 +342,9 @@ def test_occlusion_ignores_what_the_cameras_cannot_see():
     everything = TemplateMatcher(bev, map_grid, 30.0, 30.0, **EXACT)
     c = everything.scores(other["bev_target"], q)
     assert not torch.allclose(a[fin], c[fin], rtol=1e-3)
+    # Class models fitted with occlusion count the pixels seen alone.
+    assert occluded.fit_class_models([other]) == occluded.fit_class_models([batch])
+    assert everything.fit_class_models([other]) != everything.fit_class_models([batch])
     out = occluded(other)  # the first pose is found from what is seen (the second is not, in this world)
     _check_found({"pose_tile": [out["pose_tile"][0][:1]]}, batch["pose_gt_tile"][:1], map_grid, 1.0)
     with pytest.raises(InputError, match="sensor2ego_trans"):

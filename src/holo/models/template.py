@@ -227,7 +227,8 @@ class TemplateMatcher(PoseVolume):
         model per range ring: ``(road models, building models)``.
 
         Each batch needs ``map``, ``H_gt`` and ``bev_target`` (oracle) or the BEV model's inputs: the BEV is
-        projected into the tile at the true pose and its probability averaged per band over each ring.
+        projected into the tile at the true pose and its probability averaged per band over each ring
+        (over the pixels seen, with ``occlusion``).
         """
         n_rings = len(self.ring_models)
         n_levels = [len(cm.bands_m) + 1 for cm in self.classes]
@@ -235,7 +236,7 @@ class TemplateMatcher(PoseVolume):
         count = [[torch.zeros(n, dtype=torch.float64) for n in n_levels] for _ in range(n_rings)]
         g = self.map_grid
         for batch in batches:
-            src = self._prefilter(self.bev_probabilities(batch)[0])
+            src = self._prefilter(self.bev_probabilities(batch)[0], self.footprint(batch))
             uv = g.pixel_centers(torch.float64).reshape(1, -1, 2)
             bev_uv = apply_homography(
                 torch.linalg.inv(batch["H_gt"].double()), uv.expand(src.shape[0], -1, -1)

@@ -215,8 +215,13 @@ class TemplateMatcher(PoseVolume):
         it, box-filtered to the map resolution. ``footprint`` [B, Hb, Wb] (1: seen) defaults to all seen."""
         # Zero padding: the footprint's edge gets the same blur as the probabilities.
         rings = self.rings.to(bev_prob.device)[None, :, None]  # [1, R, 1, Hb, Wb]
-        fp = torch.ones_like(bev_prob[:, :1]) if footprint is None else footprint[:, None].to(bev_prob)
-        src = torch.cat([bev_prob.float() * fp, fp], 1)[:, None] * rings
+        p = bev_prob.float()
+        if footprint is None:  # the search's hot path: no per-pixel product
+            fp = torch.ones_like(p[:, :1])
+        else:
+            fp = footprint[:, None].float()
+            p = p * fp
+        src = torch.cat([p, fp], 1)[:, None] * rings
         return self.prefilter(src.flatten(1, 2))
 
     @torch.no_grad()

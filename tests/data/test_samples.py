@@ -92,6 +92,32 @@ def test_validation_priors_fixed_across_loads_and_workers(synth_root, val_set):
     assert not torch.equal(train[0]["pose_prior"], a[0])  # training draws its own noise
 
 
+def test_scene_scope_priors_share_one_error_per_drive(synth_root, val_set):
+    """data.prior_scope=scene: every keyframe of a drive has the same world offset and yaw offset (a
+    GPS bias); drives differ; the default draws a new error per keyframe."""
+
+    def errors(ds):
+        out = {}
+        for i in range(len(ds)):
+            s = ds[i]
+            err = (s["pose_prior"] - s["pose_gt"]).numpy()
+            err[2] = math.remainder(err[2], 2 * math.pi)
+            out.setdefault(ds.frames[i].scene, []).append(err)
+        return {k: np.array(v) for k, v in out.items()}
+
+    scoped = errors(build_dataset(synth_config(synth_root, prior_scope="scene"), "val", train=False))
+    for errs in scoped.values():
+        assert len(errs) > 1 and np.allclose(errs, errs[0], atol=1e-9)
+        assert np.abs(errs[0][:2]).max() <= 30.0
+    if len(scoped) > 1:
+        firsts = [e[0] for e in scoped.values()]
+        assert not np.allclose(firsts[0], firsts[1])
+    per_sample = errors(val_set)
+    assert not all(np.allclose(e, e[0]) for e in per_sample.values())
+    with pytest.raises(InputError, match=r"data\.prior_scope"):
+        build_dataset(synth_config(synth_root, prior_scope="drive"), "val", train=False)
+
+
 def _project(points_ego, cam_rot, cam_trans, k):
     pc = (points_ego - cam_trans) @ cam_rot  # ego -> camera: R^T (p - t)
     uvw = pc @ k.T

@@ -37,6 +37,8 @@ def _eval(args: argparse.Namespace) -> int:
         overrides.append(f"data.noise_m={args.noise_m}")
     if args.bev_mpp is not None:
         overrides.append(f"grid.bev.mpp={args.bev_mpp}")
+    if args.sequence is not None:
+        overrides.append(f"sequence.frames={args.sequence}")
     if config is None:
         if args.checkpoint is None:
             raise InputError("holo eval needs a CONFIG, a --checkpoint, or both")
@@ -89,6 +91,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     e.add_argument("--json", help="write the numbers to this JSON file")
     e.add_argument("--noise-m", type=float, help="prior translation noise (robustness table: 40)")
     e.add_argument("--bev-mpp", type=float, help="BEV resolution (cross-resolution table: 0.5)")
+    e.add_argument(
+        "--sequence",
+        type=int,
+        metavar="K",
+        help="fuse each keyframe's search with its drive's K previous keyframes by odometry (sequence.*)",
+    )
     e.add_argument("--workers", type=int, default=0, help="data loader worker processes")
     e.add_argument("--device", default="cpu", help="cpu or cuda[:N]")
     e.add_argument("--limit", type=int, help="evaluate only the first N samples")

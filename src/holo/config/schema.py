@@ -73,6 +73,7 @@ class DataSection:
     train_cameras: int = 5  # cameras kept per training sample (one dropped at random)
     noise_m: float = 30.0  # prior perturbation, uniform in +-noise_m per axis
     noise_deg: float = 30.0  # and +-noise_deg
+    prior_scope: str = "sample"  # evaluation priors: an error per keyframe, or per drive ("scene")
     bev_target: str = "hd_drivable"  # HOLO-drivable; osm_road for HOLO-road
     road_width_m: float = 5.0  # width of OSM road bands in the osm_road target
     sdmap_drift: str = "corrected"  # the dataset's constant SD-map drift subtracted (uncorrected: kept)
@@ -288,6 +289,19 @@ class TrainSection:
 
 
 @dataclass
+class SequenceSection:
+    """Sequential localization in evaluation (``holo.inference.sequence``, holo's addition): each
+    keyframe's search fused with the last ``frames`` keyframes of its drive, carried by odometry
+    simulated from the ego poses (``holo.data.odometry``). 0 frames: every keyframe alone."""
+
+    frames: int = 0
+    temperature: float = 30.0  # each keyframe's posterior is softmax(search LLR / temperature)
+    floor: float = -20.0  # lowest log-posterior a past keyframe contributes (nats)
+    odometry_noise_pct: float = 0.0  # odometry error per axis, % of each increment's length
+    odometry_noise_deg: float = 0.0  # and yaw error per increment
+
+
+@dataclass
 class HoloConfig:
     """A whole experiment."""
 
@@ -297,3 +311,4 @@ class HoloConfig:
     model: ModelSection = field(default_factory=ModelSection)
     loss: LossSection = field(default_factory=LossSection)
     train: TrainSection = field(default_factory=TrainSection)
+    sequence: SequenceSection = field(default_factory=SequenceSection)

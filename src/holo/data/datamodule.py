@@ -73,6 +73,7 @@ def sample_config(data: DictConfig, seed: int = 0) -> SampleConfig:
         image_size=tuple(data.image_size),
         noise_m=float(data.noise_m),
         noise_deg=float(data.noise_deg),
+        prior_scope=str(data.prior_scope),
         train_cameras=data.train_cameras,
         bev_target=str(data.bev_target),
         bev_buildings=data.bev_buildings,

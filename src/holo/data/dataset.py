@@ -29,6 +29,10 @@ log = logging.getLogger(__name__)
 #: buildings missing from OSM as empty), or ``auto``: the true world where the dataset has it.
 BEV_BUILDINGS = ("auto", "truth", "sdmap")
 
+#: Evaluation priors: an independent error per keyframe (the benchmark's), or one error per drive, the
+#: same world offset and yaw offset at every keyframe (a GPS bias that sequential fusion cannot average).
+PRIOR_SCOPES = ("sample", "scene")
+
 
 @dataclass(frozen=True)
 class SampleConfig:
@@ -41,6 +45,7 @@ class SampleConfig:
     image_size: tuple[int, int] = (128, 352)
     noise_m: float = 30.0
     noise_deg: float = 30.0
+    prior_scope: str = "sample"  # evaluation priors: an error per keyframe, or one per drive ("scene")
     train_cameras: int = 5
     bev_target: str = "hd_drivable"  # or "osm_road"
     bev_buildings: str = "auto"  # "truth", "sdmap" or "auto" (truth where the dataset has it)
@@ -53,6 +58,8 @@ class SampleConfig:
             raise InputError(f"data.bev_target must be 'hd_drivable' or 'osm_road', got {self.bev_target!r}")
         if self.bev_buildings not in BEV_BUILDINGS:
             raise InputError(f"data.bev_buildings must be one of {BEV_BUILDINGS}, got {self.bev_buildings!r}")
+        if self.prior_scope not in PRIOR_SCOPES:
+            raise InputError(f"data.prior_scope must be one of {PRIOR_SCOPES}, got {self.prior_scope!r}")
         if self.on_error not in ("raise", "skip"):
             raise InputError(f"data.on_error must be 'raise' or 'skip', got {self.on_error!r}")
         if min(self.image_size) <= 0:
@@ -138,7 +145,8 @@ class LocalizationDataset(Dataset):
         if self.train:
             rng = np.random.default_rng((self.cfg.seed, self.epoch, index))
             return rng, rng
-        return token_rng(frame.token, self.cfg.seed), None
+        key = frame.token if self.cfg.prior_scope == "sample" else f"prior:{frame.scene}"
+        return token_rng(key, self.cfg.seed), None
 
     def __getitem__(self, index: int) -> dict:
         """The sample, or with ``data.on_error=skip`` ``{"skipped": token}`` for an unreadable one

@@ -59,12 +59,14 @@ class HOLO(nn.Module):
             # Coarse-to-fine: an exhaustive search of this model's BEV probabilities (the true masks for
             # the oracle) over the tile gives the estimate the iterations start from.
             prob = batch["bev_target"] if self.bev.mode == "oracle" else torch.sigmoid(bev_logits.detach())
-            init, score, margin = self.coarse.search(prob.float(), batch["map"], batch_prior_yaw(batch))
+            volume = self.coarse.search_scores(prob.float(), batch["map"], batch_prior_yaw(batch))
+            init, score, margin = self.coarse.refine(volume)
         if init is not None and self.coarse_iterations == 0 and not self.training:
             # The search's estimate is final: the map encoder and estimator would run for nothing. The
             # map belief reported is the search's, as for model.name=template.
             out: dict[str, Any] = stack_states([pose_state(init, self.bev_grid, self.map_grid)])
             map_logits = self.coarse.map_logits(batch["map"])
+            out["pose_volume"] = volume  # the final estimate's candidates (sequential localization)
         else:
             phi_map, map_logits = self.map_encoder(batch["map"])
             kw = {} if init is None else {"init_pose": init, "iterations": self.coarse_iterations}

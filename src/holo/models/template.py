@@ -339,9 +339,21 @@ class TemplateMatcher(PoseVolume):
         the disk support) and the BEV pixels seen [B, Hb, Wb] (None: all) -> (relative pose [B, 3],
         LLR [B], margin [B]); see ``refine``. Non-differentiable; also the coarse stage of HOLO
         (``model.coarse``)."""
+        return self.refine(self.search_scores(bev_prob, map_input, prior_yaw, footprint))
+
+    @torch.no_grad()
+    def search_scores(
+        self,
+        bev_prob: torch.Tensor,
+        map_input: torch.Tensor,
+        prior_yaw: torch.Tensor | None = None,
+        footprint: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """The LLR of every candidate that ``search`` picks from: [B, n_yaw, 2r+1, 2r+1], -inf outside
+        the support (the pose volume that ``holo.inference.sequence`` fuses over keyframes)."""
         with torch.autocast(device_type=map_input.device.type, enabled=False):
             q = self.map_probabilities(map_input[:, :2])
-            return self.refine(self.scores(bev_prob.float(), q, prior_yaw, footprint))
+            return self.scores(bev_prob.float(), q, prior_yaw, footprint)
 
     def map_logits(self, map_input: torch.Tensor) -> torch.Tensor:
         """[B, 2, Hm, Wm] logits of the search's belief P(class | map) (nearest ring), for the map IoU."""
@@ -366,11 +378,11 @@ class TemplateMatcher(PoseVolume):
     def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, Any]:
         self.check_batch(batch)
         bev_prob, bev_logits = self.bev_probabilities(batch)
-        pose, best, margin = self.search(
-            bev_prob, batch["map"], batch_prior_yaw(batch), self.footprint(batch)
-        )
+        volume = self.search_scores(bev_prob, batch["map"], batch_prior_yaw(batch), self.footprint(batch))
+        pose, best, margin = self.refine(volume)
         return {
             **self.estimate(pose, best),
+            "pose_volume": volume,
             "bev_logits": bev_logits,
             "map_logits": self.map_logits(batch["map"]),
             "score": best,

@@ -7,16 +7,22 @@ import math
 from pathlib import Path
 
 import torch
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 from torch.utils.data import DataLoader
 from tqdm import tqdm
 
 from holo.data.datamodule import build_dataset
 from holo.data.dataset import collate
+from holo.data.odometry import simulated_odometry
 from holo.errors import InputError
 from holo.files import atomic_path
-from holo.inference import load_model, resolve_device
+from holo.inference import load_model, resolve_device, world_poses
+from holo.inference.sequence import SequenceFusion
 from holo.metrics import format_table
+from holo.models.estimator import stack_states
+from holo.models.homography_head import pose_state
+from holo.models.pose_volume import PoseVolume
+from holo.models.template import margin_confidence
 from holo.train.module import EvalAccumulator, HoloModule
 
 
@@ -40,6 +46,42 @@ def build_module(cfg: DictConfig, checkpoint: str | Path | None) -> HoloModule:
     if name not in WEIGHTLESS_MODELS:
         raise InputError(f"model.name={name!r} has learned weights: evaluating it needs --checkpoint")
     return HoloModule(cfg).eval()
+
+
+class Sequence:
+    """Sequential localization in ``evaluate``: the model's search volumes of each drive's keyframes
+    fused over ``sequence.frames`` past keyframes (``holo.inference.sequence``)."""
+
+    def __init__(self, cfg: DictConfig, model: torch.nn.Module, frames: list) -> None:
+        volume = getattr(model, "coarse", None) if not isinstance(model, PoseVolume) else model
+        if not isinstance(volume, PoseVolume) or getattr(model, "coarse_iterations", 0) != 0:
+            raise InputError(
+                "sequence.frames > 0 needs a model whose estimate is an exhaustive search "
+                "(model.name=template, or model.coarse.enabled with model.coarse.refine_iterations=0)"
+            )
+        seq = cfg.sequence
+        self.fusion = SequenceFusion(volume, int(seq.frames), float(seq.temperature), float(seq.floor))
+        self.scene = {f.token: f.scene for f in frames}
+        self.odometry = simulated_odometry(
+            frames, float(seq.odometry_noise_pct), float(seq.odometry_noise_deg), int(cfg.seed)
+        )
+        self.grids = (volume.bev_grid, volume.map_grid)
+
+    def fuse(self, out: dict, batch: dict, acc: EvalAccumulator) -> dict:
+        """The output with its estimate replaced by the fused one; the keyframe's own goes to ``acc``'s
+        single-frame metrics."""
+        acc.single_frame.update(world_poses(batch["pose_prior"], out["pose_tile"][-1]), batch["pose_gt"])
+        poses, margins = [], []
+        for i, token in enumerate(batch["token"]):
+            odo = torch.tensor(self.odometry[token], dtype=torch.float64)
+            pose, _, margin = self.fusion.step(
+                self.scene[token], out["pose_volume"][i], batch["pose_prior"][i], odo
+            )
+            poses.append(pose)
+            margins.append(margin)
+        pose = torch.stack(poses).to(out["pose_tile"][-1])
+        confidence = margin_confidence(torch.stack(margins))
+        return {**out, **stack_states([pose_state(pose, *self.grids)]), "confidence": confidence}
 
 
 def evaluate(
@@ -68,6 +110,7 @@ def evaluate(
         collate_fn=collate,
     )
     acc = EvalAccumulator(float(cfg.grid.bev.mpp))
+    sequence = Sequence(cfg, module.model, ds.frames) if int(cfg.sequence.frames) > 0 else None
     tokens: list[str] = []
     skipped: list[str] = []
     with torch.inference_mode():
@@ -77,6 +120,8 @@ def evaluate(
                 continue
             batch = {k: v.to(device) if isinstance(v, torch.Tensor) else v for k, v in batch.items()}
             out = module(batch)
+            if sequence is not None:
+                out = sequence.fuse(out, batch, acc)
             acc.update(out, batch)
             if "confidence" in out:  # a model's own confidence replaces the one read off its iterates
                 acc.confidence[-1] = out["confidence"].detach().double().cpu().numpy()
@@ -92,6 +137,9 @@ def evaluate(
             "position_m": final.values("position_m").tolist(),
             "orientation_deg": final.values("orientation_deg").tolist(),
         }
+    if sequence is not None:
+        report["single_frame"] = acc.single_frame.compute()
+        report["sequence"] = OmegaConf.to_container(cfg.sequence)
     report["split"], report["checkpoint"] = split, None if checkpoint is None else str(checkpoint)
     report["skipped"] = len(skipped)
     return report
@@ -99,7 +147,10 @@ def evaluate(
 
 def report_text(report: dict, name: str = "HOLO") -> str:
     """The paper's tables as text: final iteration, per iteration, lateral/longitudinal, IoU."""
-    rows = {name: report}
+    seq = report.get("sequence")
+    rows = {name if seq is None else f"{name}, sequence of {seq['frames']} past keyframes": report}
+    if "single_frame" in report:
+        rows["each keyframe alone"] = report["single_frame"]
     if "coarse" in report:
         rows["coarse stage alone"] = report["coarse"]
     if "prior" in report:

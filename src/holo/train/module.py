@@ -49,6 +49,7 @@ class EvalAccumulator:
         self.confidence: list[np.ndarray] = []
         self.prior = LocalizationMetrics()  # the priors themselves: what localization has to beat
         self.coarse = LocalizationMetrics()  # coarse-to-fine: the exhaustive stage alone
+        self.single_frame = LocalizationMetrics()  # sequential localization: each keyframe alone
 
     def update(self, out: dict, batch: dict) -> None:
         if not self.per_iteration:

@@ -1,0 +1,115 @@
+"""Sequential localization (holo's addition; the paper names temporal cues as its future work).
+
+One keyframe cannot tell apart positions along a straight road; a drive can. The exhaustive search
+scores every candidate pose of a keyframe (``PoseVolume``). For the present keyframe t, each of its
+candidates is carried by the odometry to each of the last ``frames`` keyframes s of the same drive,
+where the search's posterior of s is read (trilinear in shift and yaw), and the log-posteriors add:
+
+    log P_t(c) + Σ_s max(log P_s(A_s ∘ c ∘ D_s), floor),   D_s = O_t⁻¹ ∘ O_s,   A_s = prior_s⁻¹ ∘ prior_t,
+
+with c a candidate relative to the prior of t (forward, left, yaw in its heading-up tile), O the
+odometry poses and P = softmax(score / temperature) over each keyframe's candidates. The floor keeps
+one keyframe's confident mistake, or a candidate outside another keyframe's search, from vetoing a
+pose the others support. Only past keyframes are used: the estimate is available online.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+
+from holo.errors import InputError
+from holo.geometry import SE2
+from holo.models.pose_volume import PoseVolume
+
+
+@dataclass(frozen=True)
+class _Past:
+    log_post: torch.Tensor  # [n_yaw, 2r+1, 2r+1], clamped at the floor minus the floor (>= 0)
+    prior: torch.Tensor  # [3] world pose, float64
+    odometry: torch.Tensor  # [3] odometry pose, float64
+
+
+class SequenceFusion:
+    """Fuses a drive's keyframes in order: ``step`` once per keyframe, in time order."""
+
+    def __init__(self, volume: PoseVolume, frames: int, temperature: float, floor: float) -> None:
+        if frames < 0:
+            raise InputError(f"sequence.frames must be >= 0, got {frames}")
+        if not temperature > 0:
+            raise InputError(f"sequence.temperature must be > 0, got {temperature}")
+        if not (floor < 0 and math.isfinite(floor)):
+            raise InputError(f"sequence.floor must be a finite log-probability < 0, got {floor}")
+        self.volume, self.frames, self.temperature, self.floor = volume, frames, temperature, floor
+        self.scene: str | None = None
+        self.past: deque[_Past] = deque(maxlen=max(frames, 1))
+        ns = volume.volume_shape[1]
+        r, mpp = volume.shift_px, volume.map_grid.mpp
+        sv = (torch.arange(ns, dtype=torch.float32) - r) * -mpp  # refine's cell -> metres (f or l)
+        self._forward, self._left = sv[None, :, None], sv[None, None, :]
+        self._yaw = volume.yaws.double().cpu()
+
+    def reset(self) -> None:
+        self.scene = None
+        self.past.clear()
+
+    def source_cells(self, prior_t: torch.Tensor, odo_t: torch.Tensor, past: _Past) -> torch.Tensor:
+        """[n_yaw, 2r+1, 2r+1, 3] continuous (yaw step, row, column) of keyframe t's candidates in the
+        volume of a past keyframe: A ∘ c ∘ D for every candidate c (module docstring)."""
+        a = SE2(prior_t.double()).relative_to(SE2(past.prior.double())).data
+        d = SE2(past.odometry.double()).relative_to(SE2(odo_t.double())).data
+        v, yaw = self.volume, self._yaw
+        # c ∘ D, then A ∘ (c ∘ D), broadcast over (yaw, row, column); the yaws alone in float64.
+        c, s = yaw.cos().float()[:, None, None], yaw.sin().float()[:, None, None]
+        dx, dy = float(d[0]), float(d[1])
+        x, y = self._forward + c * dx - s * dy, self._left + s * dx + c * dy
+        ca, sa = math.cos(float(a[2])), math.sin(float(a[2]))
+        fwd, left = float(a[0]) + ca * x - sa * y, float(a[1]) + sa * x + ca * y
+        rel_yaw = yaw + float(d[2]) + float(a[2]) - float(yaw[0])
+        k = (torch.atan2(torch.sin(rel_yaw), torch.cos(rel_yaw)) / v.yaw_step).float()
+        r, mpp = v.shift_px, v.map_grid.mpp
+        return torch.stack(torch.broadcast_tensors(k[:, None, None], r - fwd / mpp, r - left / mpp), -1)
+
+    def _read(self, cells: torch.Tensor, log_post: torch.Tensor) -> torch.Tensor:
+        """Trilinear read of a shifted log-posterior at continuous cells (0 outside: the floor)."""
+        n_yaw, ns, _ = log_post.shape
+        norm = lambda c, n: 2 * c / (n - 1) - 1 if n > 1 else torch.where(c.abs() <= 0.5, 0.0, 2.0)  # noqa: E731
+        g = torch.stack([norm(cells[..., 2], ns), norm(cells[..., 1], ns), norm(cells[..., 0], n_yaw)], -1)
+        g = g.to(log_post.device, log_post.dtype)
+        out = F.grid_sample(log_post[None, None], g[None], align_corners=True, padding_mode="zeros")
+        return out[0, 0]
+
+    def step(
+        self, scene: str, score: torch.Tensor, prior: torch.Tensor, odometry: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """One keyframe: its search scores [n_yaw, 2r+1, 2r+1] (-inf outside the support), its prior
+        [3] and odometry pose [3] (world frame and any fixed odometry frame of the drive) -> (relative
+        pose [3], fused score, margin) as ``PoseVolume.refine``; the first keyframe of a drive (or
+        ``frames=0``) gives the search's own estimate."""
+        if score.shape != self.volume.volume_shape:
+            raise InputError(
+                f"sequence: a score volume of shape {tuple(score.shape)}, expected {self.volume.volume_shape}"
+            )
+        if scene != self.scene:
+            self.reset()
+            self.scene = scene
+        score = score.float()
+        finite = torch.isfinite(score)
+        if not finite.any():  # nothing searched: no estimate to fuse, nothing to remember
+            pose, best, margin = self.volume.refine(score[None])
+            return pose[0], best[0], margin[0]
+        log_post = torch.log_softmax((score / self.temperature).flatten(), 0).view_as(score)
+        fused = log_post.clamp(min=self.floor).masked_fill(~finite, float("-inf"))
+        prior, odometry = prior.double().cpu(), odometry.double().cpu()
+        if self.frames:
+            for past in self.past:
+                cells = self.source_cells(prior, odometry, past).to(score.device)
+                fused = fused + self._read(cells, past.log_post)
+            shifted = (log_post.clamp(min=self.floor) - self.floor).masked_fill(~finite, 0.0)
+            self.past.append(_Past(shifted, prior, odometry))
+        pose, best, margin = self.volume.refine(fused[None])
+        return pose[0], best[0], margin[0]

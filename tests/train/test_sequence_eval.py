@@ -1,0 +1,48 @@
+"""``holo eval --sequence K``: sequential localization over each drive's keyframes."""
+
+from __future__ import annotations
+
+import json
+
+from holo.cli.main import main
+
+
+def _eval(root, out, *extra) -> dict:
+    args = ["eval", "configs/template_oracle.yaml", f"data.dataroot={root}", "--json", str(out), *extra]
+    assert main(args) == 0
+    return json.loads(out.read_text())
+
+
+def test_sequence_eval_reports_fused_and_single_keyframe_numbers(synth_root, tmp_path, capsys):
+    alone = _eval(synth_root, tmp_path / "a.json")
+    capsys.readouterr()
+    fused = _eval(synth_root, tmp_path / "b.json", "--sequence", "3", "sequence.odometry_noise_pct=1")
+    text = capsys.readouterr().out
+    assert "sequence of 3 past keyframes" in text and "each keyframe alone" in text
+    assert fused["n"] == alone["n"] > 3
+    assert fused["sequence"]["frames"] == 3 and fused["sequence"]["odometry_noise_pct"] == 1.0
+    # The keyframes' own estimates are the plain evaluation's, to the last digit.
+    assert fused["single_frame"] == {k: alone[k] for k in fused["single_frame"]}
+    assert fused["samples"]["position_m"] != alone["samples"]["position_m"]
+    assert "single_frame" not in alone and "sequence" not in alone
+    # The first keyframe of the drive has no past: its fused estimate is its own.
+    assert fused["samples"]["position_m"][0] == alone["samples"]["position_m"][0]
+
+
+def test_sequence_needs_a_search_and_valid_settings(camera_checkpoint, synth_root, capsys):
+    ckpt, _ = camera_checkpoint  # HOLO's iterative regression: no pose volume to fuse
+    assert main(["eval", "--checkpoint", str(ckpt), "--sequence", "2", "--limit", "2"]) == 1
+    assert "needs a model whose estimate is an exhaustive search" in capsys.readouterr().err
+    bad = [
+        "eval",
+        "configs/template_oracle.yaml",
+        f"data.dataroot={synth_root}",
+        "--sequence",
+        "2",
+        "--limit",
+        "2",
+    ]
+    assert main([*bad, "sequence.floor=1"]) == 1
+    assert "sequence.floor" in capsys.readouterr().err
+    assert main([*bad, "sequence.odometry_noise_pct=-1"]) == 1
+    assert "odometry noise must be >= 0" in capsys.readouterr().err

@@ -32,10 +32,12 @@ def test_demo_end_to_end_on_a_reduced_sample_count(tmp_path, capsys, monkeypatch
     ]
     assert main(args) == 0
     text = capsys.readouterr().out
-    assert "HOLO (shipped)" in text and "R@1m" in text
+    assert "HOLO (shipped), sequence of 8 past keyframes" in text and "each keyframe alone" in text
+    assert "R@1m" in text
     report = json.loads((tmp_path / "out" / "metrics.json").read_text())
-    assert report["n"] == 4
+    assert report["n"] == 4 and report["single_frame"]["n"] == 4
     # The shipped model localizes: a broken checkpoint, config or preprocessing would sit at the priors.
+    assert report["single_frame"]["ape_m"] < 0.5 * report["prior"]["ape_m"]
     assert report["ape_m"] < 0.5 * report["prior"]["ape_m"]
     assert (tmp_path / "out" / "localization_000.png").stat().st_size > 20_000
     stamp = json.loads((tmp_path / "data" / "holo" / "demo.json").read_text())

@@ -51,6 +51,12 @@ def test_table_layout():
     assert text.splitlines()[0] == "val"
     assert "R@1m" in text and "R@10°" in text and "APE(m)" in text
     assert "100.00" in text.splitlines()[-1]
+    # A name longer than the default column keeps every number under its header.
+    lines = format_table(
+        {"HOLO, sequence of 8 past keyframes": m.compute(), "prior": m.compute()}
+    ).splitlines()
+    assert len({len(line) for line in lines}) == 1
+    assert lines[0].index("APE(m)") + len("APE(m)") == lines[2].index(" 0.00") + len(" 0.00")
 
 
 def test_iou():

@@ -2,7 +2,8 @@
 
 Builds a small synthetic dataset from the bundled real OSM extract of central Helsinki (or reuses the
 one cached by an earlier run), loads the checkpoint that ships with holo, localizes every sample with
-priors ±30 m / ±30° off, prints the paper's table and writes qualitative figures.
+priors ±30 m / ±30° off, prints the paper's table (each keyframe alone, and fused with its drive's previous
+keyframes: ``--sequence``) and writes qualitative figures.
 
 Both files come from the installed package (:mod:`holo.assets`); the dataset and the outputs go to
 ``./holo-demo/`` of the directory the command runs in (``--data``, ``--out``), never into the package.
@@ -103,6 +104,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"checkpoint {ckpt} not found")
     if args.scenes < 1:
         raise InputError(f"--scenes must be >= 1, got {args.scenes}")
+    if args.sequence < 0:
+        raise InputError(f"--sequence must be >= 0, got {args.sequence}")
     if not args.duration > 0:
         raise InputError(f"--duration must be positive, got {args.duration}")
     out = Path(args.out)
@@ -111,6 +114,7 @@ def run(args: argparse.Namespace) -> int:
     _, cfg = load_model(ckpt)
     OmegaConf.update(cfg, "data.dataroot", str(root))
     OmegaConf.update(cfg, "data.cache_dir", None)
+    OmegaConf.update(cfg, "sequence.frames", args.sequence)
     print(
         f"[3/4] localizing the samples of {root} (priors ±{cfg.data.noise_m:g} m, ±{cfg.data.noise_deg:g}°)"
     )
@@ -160,6 +164,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--scenes", type=int, default=3, help="drives to render and localize (default 3)")
     p.add_argument("--duration", type=float, default=20.0, help="seconds of driving per scene")
     p.add_argument("--limit", type=int, help="localize only the first N samples")
+    p.add_argument(
+        "--sequence",
+        type=int,
+        default=8,
+        metavar="K",
+        help="also fuse each keyframe with its drive's K previous keyframes (default 8; 0: keyframes alone)",
+    )
     p.add_argument("--figures", type=int, default=3, help="localization figures to write")
     p.add_argument(
         "--out",

@@ -295,8 +295,8 @@ class SequenceSection:
     simulated from the ego poses (``holo.data.odometry``). 0 frames: every keyframe alone."""
 
     frames: int = 0
-    temperature: float = 30.0  # each keyframe's posterior is softmax(search LLR / temperature)
-    floor: float = -20.0  # lowest log-posterior a past keyframe contributes (nats)
+    temperature: float = 100.0  # each keyframe's posterior is softmax(search LLR / temperature)
+    floor: float = -60.0  # lowest log-posterior a past keyframe contributes (nats)
     odometry_noise_pct: float = 0.0  # odometry error per axis, % of each increment's length
     odometry_noise_deg: float = 0.0  # and yaw error per increment
 

@@ -83,13 +83,13 @@ class SequenceFusion:
         out = F.grid_sample(log_post[None, None], g[None], align_corners=True, padding_mode="zeros")
         return out[0, 0]
 
-    def step(
+    def fuse(
         self, scene: str, score: torch.Tensor, prior: torch.Tensor, odometry: torch.Tensor
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """One keyframe: its search scores [n_yaw, 2r+1, 2r+1] (-inf outside the support), its prior
-        [3] and odometry pose [3] (world frame and any fixed odometry frame of the drive) -> (relative
-        pose [3], fused score, margin) as ``PoseVolume.refine``; the first keyframe of a drive (or
-        ``frames=0``) gives the search's own estimate."""
+    ) -> torch.Tensor:
+        """One keyframe: its search scores [n_yaw, 2r+1, 2r+1] (-inf outside the support), its prior [3]
+        and odometry pose [3] (world frame and any fixed odometry frame of the drive) -> the fused
+        log-posterior over its candidates (-inf outside its support; its own log-posterior for the
+        first keyframe of a drive or ``frames=0``). Keyframes must come in time order."""
         if score.shape != self.volume.volume_shape:
             raise InputError(
                 f"sequence: a score volume of shape {tuple(score.shape)}, expected {self.volume.volume_shape}"
@@ -99,9 +99,8 @@ class SequenceFusion:
             self.scene = scene
         score = score.float()
         finite = torch.isfinite(score)
-        if not finite.any():  # nothing searched: no estimate to fuse, nothing to remember
-            pose, best, margin = self.volume.refine(score[None])
-            return pose[0], best[0], margin[0]
+        if not finite.any():  # nothing searched: nothing to fuse or to remember
+            return score
         log_post = torch.log_softmax((score / self.temperature).flatten(), 0).view_as(score)
         fused = log_post.clamp(min=self.floor).masked_fill(~finite, float("-inf"))
         prior, odometry = prior.double().cpu(), odometry.double().cpu()
@@ -111,5 +110,11 @@ class SequenceFusion:
                 fused = fused + self._read(cells, past.log_post)
             shifted = (log_post.clamp(min=self.floor) - self.floor).masked_fill(~finite, 0.0)
             self.past.append(_Past(shifted, prior, odometry))
-        pose, best, margin = self.volume.refine(fused[None])
+        return fused
+
+    def step(
+        self, scene: str, score: torch.Tensor, prior: torch.Tensor, odometry: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``fuse`` then ``PoseVolume.refine``: (relative pose [3], fused score, margin)."""
+        pose, best, margin = self.volume.refine(self.fuse(scene, score, prior, odometry)[None])
         return pose[0], best[0], margin[0]

@@ -114,8 +114,9 @@ class LocalizationMetrics:
 
 def format_table(rows: dict[str, dict], title: str | None = None) -> str:
     """Render named results (``LocalizationMetrics.compute()`` dicts) as the paper's table, in text."""
+    width = max([24, *(len(name) + 1 for name in rows)])
     head = (
-        f"{'Method':<24}"
+        f"{'Method':<{width}}"
         + "".join(f"{f'R@{t:g}m':>8}" for t in THRESHOLDS_M)
         + "".join(f"{f'R@{t:g}°':>8}" for t in THRESHOLDS_DEG)
         + f"{'APE(m)':>9}{'AOE(°)':>9}{'n':>7}"
@@ -124,7 +125,7 @@ def format_table(rows: dict[str, dict], title: str | None = None) -> str:
     for name, r in rows.items():
         pr, orr = r["position_recall"], r["orientation_recall"]
         lines.append(
-            f"{name:<24}"
+            f"{name:<{width}}"
             + "".join(f"{pr[f'{t:g}']:8.2f}" for t in THRESHOLDS_M)
             + "".join(f"{orr[f'{t:g}']:8.2f}" for t in THRESHOLDS_DEG)
             + f"{r['ape_m']:9.2f}{r['aoe_deg']:9.2f}{r['n']:7d}"

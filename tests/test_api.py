@@ -114,3 +114,47 @@ def test_inference_needs_no_lightning(oracle_checkpoint):
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_sequence_localizer_matches_the_sequence_evaluation(synth_root, tmp_path):
+    """``Localizer.sequence`` fuses a drive keyframe by keyframe exactly as ``holo eval --sequence``."""
+    from omegaconf import OmegaConf
+
+    from holo.train.evaluate import evaluate
+    from holo_testing import save_checkpoint, synth_config
+
+    cfg = synth_config(synth_root)
+    OmegaConf.update(cfg, "model.coarse", {"enabled": True, "refine_iterations": 0}, merge=True)
+    ckpt = save_checkpoint(cfg, tmp_path / "search.ckpt")
+    loc = Localizer.from_checkpoint(ckpt)
+    ds = build_dataset(cfg, "val", train=False)
+    lm = ds.adapter.location_maps(ds.frames[0].location, with_hd=False)
+    sd = read_osm(lm.osm_path, resolve_origin(lm.origin, lm.offset_m), progress=False)
+    seq, n = loc.sequence(frames=2), 4
+    errors = []
+    for i in range(n):
+        imgs, k, r, t = _inputs(ds, i)
+        prior, gt = ds[i]["pose_prior"].numpy(), np.asarray(ds.frames[i].ego_pose)
+        res = seq.localize(ds.frames[i].scene, imgs, k, r, t, prior, gt, sd)
+        assert res.pose.shape == (1, 3) and 0 < res.confidence[0] <= 1
+        if i == 0:  # no past yet: the keyframe's own search
+            np.testing.assert_allclose(res.pose, loc.localize(imgs, k, r, t, prior, sd).pose, atol=1e-6)
+        errors.append(np.hypot(*(res.pose[0, :2] - gt[:2])))
+    OmegaConf.update(cfg, "sequence.frames", 2)
+    report = evaluate(cfg, ckpt, limit=n)
+    np.testing.assert_allclose(errors, report["samples"]["position_m"], atol=1e-3)
+    with pytest.raises(InputError, match="one rig at a time"):
+        seq.localize(
+            "d",
+            [imgs, imgs],
+            np.stack([k, k]),
+            np.stack([r, r]),
+            np.stack([t, t]),
+            np.stack([prior, prior]),
+            np.stack([gt, gt]),
+            sd,
+        )
+    with pytest.raises(InputError, match="exhaustive search"):
+        setup_loc = Localizer.from_checkpoint(tmp_path / "search.ckpt")
+        setup_loc.model.coarse = None
+        setup_loc.sequence()

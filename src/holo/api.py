@@ -18,6 +18,10 @@ from holo.data.maps import prior_tile
 from holo.errors import InputError
 from holo.geometry import SE2
 from holo.inference import confidence_from_iterates, load_model, resolve_device
+from holo.inference.sequence import SequenceFusion, search_volume
+from holo.models.estimator import stack_states
+from holo.models.homography_head import pose_state
+from holo.models.template import margin_confidence
 from holo.osm import OSMMap, read_osm, resolve_origin
 from holo.osm.raster import CityRaster
 
@@ -83,6 +87,13 @@ class Localizer:
             )
         return a if a.ndim == len(shape) + 1 else a[None]
 
+    def sequence(
+        self, frames: int = 8, temperature: float | None = None, floor: float | None = None
+    ) -> SequenceLocalizer:
+        """A localizer of drives, keyframe by keyframe, each fused with the last ``frames`` of its drive
+        (``holo.inference.sequence``; temperature and floor default to the config's ``sequence``)."""
+        return SequenceLocalizer(self, frames, temperature, floor)
+
     def localize(
         self,
         images,
@@ -96,6 +107,21 @@ class Localizer:
         """Localize B rigs of N cameras: images [B?][N] of HxWx3 uint8 RGB (any size: they are resized
         and cropped exactly as in evaluation; smaller than the network input warns), intrinsics [B?, N, 3, 3] of those images, camera -> ego
         rotation [B?, N, 3, 3] and translation [B?, N, 3], prior [B?, 3] (x, y, yaw) in the map frame."""
+        return self._result(
+            *self._run(images, intrinsics, sensor2ego_rot, sensor2ego_trans, prior, osm, origin)
+        )
+
+    def _run(
+        self,
+        images,
+        intrinsics,
+        sensor2ego_rot,
+        sensor2ego_trans,
+        prior,
+        osm: str | Path | OSMMap | CityRaster,
+        origin: str | tuple[float, float] | None = None,
+    ) -> tuple[dict, np.ndarray]:
+        """The model's output for the inputs of ``localize``, and the priors [B, 3]."""
         n = self.n_cameras
         k = self._check("intrinsics", intrinsics, (n, 3, 3))
         rot = self._check("sensor2ego_rot", sensor2ego_rot, (n, 3, 3))
@@ -140,6 +166,9 @@ class Localizer:
         batch = {key: v.to(self.device) for key, v in default_collate(samples).items()}
         with torch.inference_mode():
             out = self.model(batch)
+        return out, priors
+
+    def _result(self, out: dict, priors: np.ndarray) -> LocalizationResult:
         prior_t = SE2(torch.as_tensor(priors, dtype=torch.float64))
         per_it = torch.stack(
             [prior_t.compose(SE2(p.double().cpu())).data for p in out["pose_tile"]], 1
@@ -151,3 +180,51 @@ class Localizer:
             pose_tile=out["pose_tile"][-1].double().cpu().numpy(),
             confidence=confidence_from_iterates(per_it),
         )
+
+
+class SequenceLocalizer:
+    """Localizes a drive's keyframes in time order, each fused with the search posteriors of the last
+    ``frames`` keyframes of the same drive, carried by the odometry (``Localizer.sequence``)."""
+
+    def __init__(
+        self, localizer: Localizer, frames: int, temperature: float | None, floor: float | None
+    ) -> None:
+        seq = localizer.cfg.sequence
+        self.localizer = localizer
+        volume = search_volume(localizer.model)
+        self.fusion = SequenceFusion(
+            volume,
+            frames,
+            float(seq.temperature if temperature is None else temperature),
+            float(seq.floor if floor is None else floor),
+        )
+        self.grids = (volume.bev_grid, volume.map_grid)
+
+    def localize(
+        self,
+        drive: str,
+        images,
+        intrinsics,
+        sensor2ego_rot,
+        sensor2ego_trans,
+        prior,
+        odometry,
+        osm: str | Path | OSMMap | CityRaster,
+        origin: str | tuple[float, float] | None = None,
+    ) -> LocalizationResult:
+        """One keyframe of ``drive`` (a new name starts a new drive): the arguments of
+        ``Localizer.localize`` for one rig, plus its odometry pose [3] (x, y, yaw in any frame fixed for
+        the drive). ``confidence`` is the fused search's margin (``holo.models.template.margin_confidence``)."""
+        odo = self.localizer._check("odometry", odometry, (3,))
+        if len(odo) != 1 or len(self.localizer._check("prior", prior, (3,))) != 1:
+            raise InputError("a sequence localizes one rig at a time: prior and odometry must be [3]")
+        out, prior_t = self.localizer._run(
+            images, intrinsics, sensor2ego_rot, sensor2ego_trans, prior, osm, origin
+        )
+        pose, _, margin = self.fusion.step(
+            drive, out["pose_volume"][0], torch.from_numpy(prior_t[0]), torch.from_numpy(odo[0])
+        )
+        fused = stack_states([pose_state(pose[None].to(out["pose_tile"][-1]), *self.grids)])
+        result = self.localizer._result(fused, prior_t)
+        result.confidence = margin_confidence(margin[None]).double().cpu().numpy()
+        return result

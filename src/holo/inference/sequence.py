@@ -27,6 +27,18 @@ from holo.geometry import SE2
 from holo.models.pose_volume import PoseVolume
 
 
+def search_volume(model: torch.nn.Module) -> PoseVolume:
+    """The exhaustive search whose candidates a model's estimate is picked from (``pose_volume`` in its
+    output): a ``model.name: template`` model itself, or HOLO's coarse stage without refinement."""
+    volume = model if isinstance(model, PoseVolume) else getattr(model, "coarse", None)
+    if not isinstance(volume, PoseVolume) or getattr(model, "coarse_iterations", 0) != 0:
+        raise InputError(
+            "sequence.frames > 0 needs a model whose estimate is an exhaustive search "
+            "(model.name=template, or model.coarse.enabled with model.coarse.refine_iterations=0)"
+        )
+    return volume
+
+
 @dataclass(frozen=True)
 class _Past:
     log_post: torch.Tensor  # [n_yaw, 2r+1, 2r+1], clamped at the floor minus the floor (>= 0)

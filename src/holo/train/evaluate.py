@@ -17,11 +17,10 @@ from holo.data.odometry import simulated_odometry
 from holo.errors import InputError
 from holo.files import atomic_path
 from holo.inference import load_model, resolve_device, world_poses
-from holo.inference.sequence import SequenceFusion
+from holo.inference.sequence import SequenceFusion, search_volume
 from holo.metrics import format_table
 from holo.models.estimator import stack_states
 from holo.models.homography_head import pose_state
-from holo.models.pose_volume import PoseVolume
 from holo.models.template import margin_confidence
 from holo.train.module import EvalAccumulator, HoloModule
 
@@ -53,12 +52,7 @@ class Sequence:
     fused over ``sequence.frames`` past keyframes (``holo.inference.sequence``)."""
 
     def __init__(self, cfg: DictConfig, model: torch.nn.Module, frames: list) -> None:
-        volume = getattr(model, "coarse", None) if not isinstance(model, PoseVolume) else model
-        if not isinstance(volume, PoseVolume) or getattr(model, "coarse_iterations", 0) != 0:
-            raise InputError(
-                "sequence.frames > 0 needs a model whose estimate is an exhaustive search "
-                "(model.name=template, or model.coarse.enabled with model.coarse.refine_iterations=0)"
-            )
+        volume = search_volume(model)
         seq = cfg.sequence
         self.fusion = SequenceFusion(volume, int(seq.frames), float(seq.temperature), float(seq.floor))
         self.scene = {f.token: f.scene for f in frames}

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from holo.cli.main import main
 
 
@@ -26,7 +28,8 @@ def test_sequence_eval_reports_fused_and_single_keyframe_numbers(synth_root, tmp
     assert fused["samples"]["position_m"] != alone["samples"]["position_m"]
     assert "single_frame" not in alone and "sequence" not in alone
     # The first keyframe of the drive has no past: its fused estimate is its own.
-    assert fused["samples"]["position_m"][0] == alone["samples"]["position_m"][0]
+    # (the same candidate, refined on the posterior instead of the scores: equal up to rounding)
+    assert fused["samples"]["position_m"][0] == pytest.approx(alone["samples"]["position_m"][0], abs=1e-4)
 
 
 def test_sequence_needs_a_search_and_valid_settings(camera_checkpoint, synth_root, capsys):

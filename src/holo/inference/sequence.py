@@ -87,13 +87,13 @@ class SequenceFusion:
         return torch.stack(torch.broadcast_tensors(k[:, None, None], r - fwd / mpp, r - left / mpp), -1)
 
     def _read(self, cells: torch.Tensor, log_post: torch.Tensor) -> torch.Tensor:
-        """Trilinear read of a shifted log-posterior at continuous cells (0 outside: the floor)."""
+        """Trilinear read of a shifted log-posterior at continuous cells [..., 3] (0 outside: the floor)."""
         n_yaw, ns, _ = log_post.shape
         norm = lambda c, n: 2 * c / (n - 1) - 1 if n > 1 else torch.where(c.abs() <= 0.5, 0.0, 2.0)  # noqa: E731
         g = torch.stack([norm(cells[..., 2], ns), norm(cells[..., 1], ns), norm(cells[..., 0], n_yaw)], -1)
-        g = g.to(log_post.device, log_post.dtype)
-        out = F.grid_sample(log_post[None, None], g[None], align_corners=True, padding_mode="zeros")
-        return out[0, 0]
+        g = g.to(log_post.device, log_post.dtype).reshape(1, 1, 1, -1, 3)
+        out = F.grid_sample(log_post[None, None], g, align_corners=True, padding_mode="zeros")
+        return out.view(cells.shape[:-1])
 
     def fuse(
         self, scene: str, score: torch.Tensor, prior: torch.Tensor, odometry: torch.Tensor
@@ -117,9 +117,11 @@ class SequenceFusion:
         fused = log_post.clamp(min=self.floor).masked_fill(~finite, float("-inf"))
         prior, odometry = prior.double().cpu(), odometry.double().cpu()
         if self.frames:
+            inside = finite.flatten().nonzero()[:, 0]  # only the candidates of this keyframe's support
+            flat = fused.view(-1)
             for past in self.past:
-                cells = self.source_cells(prior, odometry, past).to(score.device)
-                fused = fused + self._read(cells, past.log_post)
+                cells = self.source_cells(prior, odometry, past).view(-1, 3).to(score.device)[inside]
+                flat.index_add_(0, inside, self._read(cells, past.log_post))
             shifted = (log_post.clamp(min=self.floor) - self.floor).masked_fill(~finite, 0.0)
             self.past.append(_Past(shifted, prior, odometry))
         return fused

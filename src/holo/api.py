@@ -18,10 +18,7 @@ from holo.data.maps import prior_tile
 from holo.errors import InputError
 from holo.geometry import SE2
 from holo.inference import confidence_from_iterates, load_model, resolve_device
-from holo.inference.sequence import SequenceFusion, search_volume
-from holo.models.estimator import stack_states
-from holo.models.homography_head import pose_state
-from holo.models.template import margin_confidence
+from holo.inference.sequence import SequenceFusion, calibration, search_volume
 from holo.osm import OSMMap, read_osm, resolve_origin
 from holo.osm.raster import CityRaster
 
@@ -91,7 +88,8 @@ class Localizer:
         self, frames: int = 8, temperature: float | None = None, floor: float | None = None
     ) -> SequenceLocalizer:
         """A localizer of drives, keyframe by keyframe, each fused with the last ``frames`` of its drive
-        (``holo.inference.sequence``; temperature and floor default to the config's ``sequence``)."""
+        (``holo.inference.sequence``; temperature and floor default to the config's ``sequence``, and
+        where that leaves them unset to the model's, ``holo.inference.sequence.calibration``)."""
         return SequenceLocalizer(self, frames, temperature, floor)
 
     def localize(
@@ -189,16 +187,14 @@ class SequenceLocalizer:
     def __init__(
         self, localizer: Localizer, frames: int, temperature: float | None, floor: float | None
     ) -> None:
-        seq = localizer.cfg.sequence
+        seq, model = localizer.cfg.sequence, localizer.model
         self.localizer = localizer
-        volume = search_volume(localizer.model)
-        self.fusion = SequenceFusion(
-            volume,
-            frames,
-            float(seq.temperature if temperature is None else temperature),
-            float(seq.floor if floor is None else floor),
+        temperature, floor = calibration(
+            model,
+            seq.temperature if temperature is None else temperature,
+            seq.floor if floor is None else floor,
         )
-        self.grids = (volume.bev_grid, volume.map_grid)
+        self.fusion = SequenceFusion(search_volume(model), frames, temperature, floor)
 
     def localize(
         self,
@@ -214,7 +210,7 @@ class SequenceLocalizer:
     ) -> LocalizationResult:
         """One keyframe of ``drive`` (a new name starts a new drive): the arguments of
         ``Localizer.localize`` for one rig, plus its odometry pose [3] (x, y, yaw in any frame fixed for
-        the drive). ``confidence`` is the fused search's margin (``holo.models.template.margin_confidence``)."""
+        the drive). ``confidence`` grows with the fused posterior's margin (``SequenceFusion.outputs``)."""
         odo = self.localizer._check("odometry", odometry, (3,))
         if len(odo) != 1 or len(self.localizer._check("prior", prior, (3,))) != 1:
             raise InputError("a sequence localizes one rig at a time: prior and odometry must be [3]")
@@ -224,7 +220,7 @@ class SequenceLocalizer:
         pose, _, margin = self.fusion.step(
             drive, out["pose_volume"][0], torch.from_numpy(prior_t[0]), torch.from_numpy(odo[0])
         )
-        fused = stack_states([pose_state(pose[None].to(out["pose_tile"][-1]), *self.grids)])
+        fused = self.fusion.outputs(pose[None].to(out["pose_tile"][-1]), margin[None])
         result = self.localizer._result(fused, prior_t)
-        result.confidence = margin_confidence(margin[None]).double().cpu().numpy()
+        result.confidence = fused["confidence"].double().cpu().numpy()
         return result

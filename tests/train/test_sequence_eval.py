@@ -7,6 +7,7 @@ import json
 import pytest
 
 from holo.cli.main import main
+from holo_testing import save_checkpoint, synth_config
 
 
 def _eval(root, out, *extra) -> dict:
@@ -23,12 +24,29 @@ def test_sequence_eval_reports_fused_and_single_keyframe_numbers(synth_root, tmp
     assert "sequence of 3 past keyframes" in text and "each keyframe alone" in text
     assert fused["n"] == alone["n"] > 3
     assert fused["sequence"]["frames"] == 3 and fused["sequence"]["odometry_noise_pct"] == 1.0
+    # Unset, temperature and floor are the search's calibration.
+    assert (fused["sequence"]["temperature"], fused["sequence"]["floor"]) == (100.0, -60.0)
     # The keyframes' own estimates are the plain evaluation's, to the last digit.
     assert fused["single_frame"] == {k: alone[k] for k in fused["single_frame"]}
     assert fused["samples"]["position_m"] != alone["samples"]["position_m"]
     assert "single_frame" not in alone and "sequence" not in alone
     # The first keyframe of the drive has no past: its fused estimate is its own.
     # (the same candidate, refined on the posterior instead of the scores: equal up to rounding)
+    assert fused["samples"]["position_m"][0] == pytest.approx(alone["samples"]["position_m"][0], abs=1e-4)
+
+
+def test_sequence_fuses_the_learned_matchers_log_volume(synth_root, tmp_path):
+    """The learned matcher's pose volume is a log-probability: it is fused at its own calibration, and
+    its keyframes' own estimates are the plain evaluation's."""
+    cfg = synth_config(synth_root, "orienternet_synth_oracle.yaml")
+    ckpt = save_checkpoint(cfg, tmp_path / "matcher.ckpt")
+    base = ["eval", "--checkpoint", str(ckpt), "--limit", "6"]
+    assert main([*base, "--json", str(tmp_path / "a.json")]) == 0
+    assert main([*base, "--json", str(tmp_path / "b.json"), "--sequence", "2"]) == 0
+    alone, fused = (json.loads((tmp_path / f).read_text()) for f in ("a.json", "b.json"))
+    assert (fused["sequence"]["temperature"], fused["sequence"]["floor"]) == (1.0, -20.0)
+    assert fused["single_frame"] == {k: alone[k] for k in fused["single_frame"]}
+    assert fused["samples"]["position_m"] != alone["samples"]["position_m"]
     assert fused["samples"]["position_m"][0] == pytest.approx(alone["samples"]["position_m"][0], abs=1e-4)
 
 

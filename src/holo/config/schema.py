@@ -295,8 +295,11 @@ class SequenceSection:
     simulated from the ego poses (``holo.data.odometry``). 0 frames: every keyframe alone."""
 
     frames: int = 0
-    temperature: float = 100.0  # each keyframe's posterior is softmax(search LLR / temperature)
-    floor: float = -60.0  # lowest log-posterior a past keyframe contributes (nats)
+    # Each keyframe's posterior is softmax(scores / temperature); a past keyframe contributes no less
+    # than the floor (nats). Unset: the model's (holo.inference.sequence.calibration; the search's
+    # 100 / -60, the learned matcher's 1 / -20).
+    temperature: float | None = None
+    floor: float | None = None
     odometry_noise_pct: float = 0.0  # odometry error per axis, % of each increment's length
     odometry_noise_deg: float = 0.0  # and yaw error per increment
 

@@ -18,25 +18,49 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+from typing import Any
 
 import torch
 import torch.nn.functional as F
 
 from holo.errors import InputError
 from holo.geometry import SE2
+from holo.models.estimator import stack_states
+from holo.models.homography_head import pose_state
+from holo.models.orienternet import OrienterNet
 from holo.models.pose_volume import PoseVolume
+from holo.models.template import margin_confidence
+
+#: (temperature, floor) where ``sequence.temperature`` / ``sequence.floor`` are not set, by what the
+#: volume holds. The search's log-likelihood ratios sum thousands of pixels as if independent, far too
+#: confident for a posterior (T and floor chosen on 15 training drives at K = 8, docs/benchmark.md); the
+#: learned matcher's ``log_volume`` is trained as a log-probability (its floor chosen the same way).
+SEARCH_CALIBRATION = (100.0, -60.0)
+LEARNED_CALIBRATION = (1.0, -20.0)
 
 
 def search_volume(model: torch.nn.Module) -> PoseVolume:
     """The exhaustive search whose candidates a model's estimate is picked from (``pose_volume`` in its
-    output): a ``model.name: template`` model itself, or HOLO's coarse stage without refinement."""
+    output): a ``model.name: template`` model itself, HOLO's coarse stage without refinement, or the
+    learned matcher's (``model.name: orienternet``) pose volume."""
+    if isinstance(model, OrienterNet):
+        return model.volume
     volume = model if isinstance(model, PoseVolume) else getattr(model, "coarse", None)
     if not isinstance(volume, PoseVolume) or getattr(model, "coarse_iterations", 0) != 0:
         raise InputError(
-            "sequence.frames > 0 needs a model whose estimate is an exhaustive search "
-            "(model.name=template, or model.coarse.enabled with model.coarse.refine_iterations=0)"
+            "sequence.frames > 0 needs a model whose estimate is an exhaustive search (model.name="
+            "template or orienternet, or model.coarse.enabled with model.coarse.refine_iterations=0)"
         )
     return volume
+
+
+def calibration(
+    model: torch.nn.Module, temperature: float | None = None, floor: float | None = None
+) -> tuple[float, float]:
+    """The fusion's (temperature, floor): those given, the others the model's default
+    (``SEARCH_CALIBRATION``, or ``LEARNED_CALIBRATION`` for the learned matcher)."""
+    t, f = LEARNED_CALIBRATION if isinstance(model, OrienterNet) else SEARCH_CALIBRATION
+    return float(t if temperature is None else temperature), float(f if floor is None else floor)
 
 
 @dataclass(frozen=True)
@@ -132,3 +156,9 @@ class SequenceFusion:
         """``fuse`` then ``PoseVolume.refine``: (relative pose [3], fused score, margin)."""
         pose, best, margin = self.volume.refine(self.fuse(scene, score, prior, odometry)[None])
         return pose[0], best[0], margin[0]
+
+    def outputs(self, pose: torch.Tensor, margin: torch.Tensor) -> dict[str, Any]:
+        """Fused estimates [B, 3] and their margins [B] (``step``'s) as a model's final-estimate outputs:
+        pose states (docs/model.md) and ``confidence`` (monotone in the margin)."""
+        states = stack_states([pose_state(pose, self.volume.bev_grid, self.volume.map_grid)])
+        return {**states, "confidence": margin_confidence(margin)}

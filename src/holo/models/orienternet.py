@@ -89,6 +89,7 @@ class OrienterNet(nn.Module):
             "bev_logits": bev_logits,
             "map_logits": map_logits,
             "log_volume": log_volume,
+            "pose_volume": log_volume.detach(),  # the candidates of the estimate (sequential localization)
             "confidence": peak_probability(log_volume.detach(), CONFIDENCE_RADIUS_PX),
         }
         if "pose_gt_tile" in batch:  # the pose term of the loss (HoloLoss reads it), also logged in eval

@@ -17,11 +17,8 @@ from holo.data.odometry import simulated_odometry
 from holo.errors import InputError
 from holo.files import atomic_path
 from holo.inference import load_model, resolve_device, world_poses
-from holo.inference.sequence import SequenceFusion, search_volume
+from holo.inference.sequence import SequenceFusion, calibration, search_volume
 from holo.metrics import format_table
-from holo.models.estimator import stack_states
-from holo.models.homography_head import pose_state
-from holo.models.template import margin_confidence
 from holo.train.module import EvalAccumulator, HoloModule
 
 
@@ -52,14 +49,13 @@ class Sequence:
     fused over ``sequence.frames`` past keyframes (``holo.inference.sequence``)."""
 
     def __init__(self, cfg: DictConfig, model: torch.nn.Module, frames: list) -> None:
-        volume = search_volume(model)
         seq = cfg.sequence
-        self.fusion = SequenceFusion(volume, int(seq.frames), float(seq.temperature), float(seq.floor))
+        self.temperature, self.floor = calibration(model, seq.temperature, seq.floor)
+        self.fusion = SequenceFusion(search_volume(model), int(seq.frames), self.temperature, self.floor)
         self.scene = {f.token: f.scene for f in frames}
         self.odometry = simulated_odometry(
             frames, float(seq.odometry_noise_pct), float(seq.odometry_noise_deg), int(cfg.seed)
         )
-        self.grids = (volume.bev_grid, volume.map_grid)
 
     def fuse(self, out: dict, batch: dict, acc: EvalAccumulator) -> dict:
         """The output with its estimate replaced by the fused one; the keyframe's own goes to ``acc``'s
@@ -73,9 +69,10 @@ class Sequence:
             )
             poses.append(pose)
             margins.append(margin)
-        pose = torch.stack(poses).to(out["pose_tile"][-1])
-        confidence = margin_confidence(torch.stack(margins))
-        return {**out, **stack_states([pose_state(pose, *self.grids)]), "confidence": confidence}
+        return {
+            **out,
+            **self.fusion.outputs(torch.stack(poses).to(out["pose_tile"][-1]), torch.stack(margins)),
+        }
 
 
 def evaluate(
@@ -133,7 +130,11 @@ def evaluate(
         }
     if sequence is not None:
         report["single_frame"] = acc.single_frame.compute()
-        report["sequence"] = OmegaConf.to_container(cfg.sequence)
+        report["sequence"] = {
+            **OmegaConf.to_container(cfg.sequence),
+            "temperature": sequence.temperature,
+            "floor": sequence.floor,
+        }
     report["split"], report["checkpoint"] = split, None if checkpoint is None else str(checkpoint)
     report["skipped"] = len(skipped)
     return report

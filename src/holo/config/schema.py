@@ -302,6 +302,8 @@ class SequenceSection:
     floor: float | None = None
     odometry_noise_pct: float = 0.0  # odometry error per axis, % of each increment's length
     odometry_noise_deg: float = 0.0  # and yaw error per increment
+    odometry_scale_pct: float = 0.0  # per-drive wheel-scale error (std, % of every translation)
+    odometry_drift_deg_per_100m: float = 0.0  # per-drive heading drift (std, degrees per 100 m driven)
 
 
 @dataclass

@@ -54,7 +54,12 @@ class Sequence:
         self.fusion = SequenceFusion(search_volume(model), int(seq.frames), self.temperature, self.floor)
         self.scene = {f.token: f.scene for f in frames}
         self.odometry = simulated_odometry(
-            frames, float(seq.odometry_noise_pct), float(seq.odometry_noise_deg), int(cfg.seed)
+            frames,
+            float(seq.odometry_noise_pct),
+            float(seq.odometry_noise_deg),
+            int(cfg.seed),
+            float(seq.odometry_scale_pct),
+            float(seq.odometry_drift_deg_per_100m),
         )
 
     def fuse(self, out: dict, batch: dict, acc: EvalAccumulator) -> dict:

@@ -59,3 +59,14 @@ def test_report_gives_bev_iou_by_range_when_the_grid_is_known():
     # 4 x 4 px at 2 m: every pixel centre is within 10 m of the ego.
     assert rep["bev_iou_by_range_m"]["0-10"]["road"] == 0.0
     assert "BEV IoU by range, road / building: 0-10 m 0.0 / nan" in report_text(rep)
+
+
+def test_the_coarse_row_is_shown_only_when_it_differs_from_the_final_estimate():
+    from holo.train.evaluate import report_text
+
+    acc = EvalAccumulator()
+    acc.update(*batch_and_output(torch.zeros(2, 3)))
+    rep = acc.report()
+    metrics = {k: rep[k] for k in ("position_recall", "orientation_recall", "ape_m", "aoe_deg", "n")}
+    assert "coarse stage alone" not in report_text({**rep, "coarse": metrics})  # the search is final
+    assert "coarse stage alone" in report_text({**rep, "coarse": {**metrics, "ape_m": 99.0}})

@@ -151,8 +151,10 @@ def report_text(report: dict, name: str = "HOLO") -> str:
     rows = {name if seq is None else f"{name}, sequence of {seq['frames']} past keyframes": report}
     if "single_frame" in report:
         rows["each keyframe alone"] = report["single_frame"]
-    if "coarse" in report:
-        rows["coarse stage alone"] = report["coarse"]
+    own = report.get("single_frame", report)
+    coarse = report.get("coarse", {})
+    if any(coarse[k] != own.get(k) for k in coarse):  # not when the search's estimate is final
+        rows["coarse stage alone"] = coarse
     if "prior" in report:
         rows["prior (no localization)"] = report["prior"]
     lines = [format_table(rows, title=f"Localization ({report.get('split', '')}, final iteration)")]

@@ -69,4 +69,6 @@ def test_the_coarse_row_is_shown_only_when_it_differs_from_the_final_estimate():
     rep = acc.report()
     metrics = {k: rep[k] for k in ("position_recall", "orientation_recall", "ape_m", "aoe_deg", "n")}
     assert "coarse stage alone" not in report_text({**rep, "coarse": metrics})  # the search is final
+    rounded = {**metrics, "ape_m": metrics["ape_m"] + 1e-6}  # the same estimate, read back in float32
+    assert "coarse stage alone" not in report_text({**rep, "coarse": rounded})
     assert "coarse stage alone" in report_text({**rep, "coarse": {**metrics, "ape_m": 99.0}})

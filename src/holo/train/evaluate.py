@@ -145,16 +145,26 @@ def evaluate(
     return report
 
 
+def _same_metrics(a: dict, b: dict, tol: float = 1e-3) -> bool:
+    """Whether two metric dicts agree to ``tol`` in every number of ``a`` (recalls nested one level):
+    the search's estimate and the same estimate read back through the pose state differ by rounding."""
+
+    def close(x, y) -> bool:
+        if isinstance(x, dict):
+            return isinstance(y, dict) and all(close(v, y.get(k)) for k, v in x.items())
+        return isinstance(y, int | float) and (x == y or abs(x - y) <= tol)
+
+    return all(close(v, b.get(k)) for k, v in a.items())
+
+
 def report_text(report: dict, name: str = "HOLO") -> str:
     """The paper's tables as text: final iteration, per iteration, lateral/longitudinal, IoU."""
     seq = report.get("sequence")
     rows = {name if seq is None else f"{name}, sequence of {seq['frames']} past keyframes": report}
     if "single_frame" in report:
         rows["each keyframe alone"] = report["single_frame"]
-    own = report.get("single_frame", report)
-    coarse = report.get("coarse", {})
-    if any(coarse[k] != own.get(k) for k in coarse):  # not when the search's estimate is final
-        rows["coarse stage alone"] = coarse
+    if "coarse" in report and not _same_metrics(report["coarse"], report.get("single_frame", report)):
+        rows["coarse stage alone"] = report["coarse"]  # not when the search's estimate is the final one
     if "prior" in report:
         rows["prior (no localization)"] = report["prior"]
     lines = [format_table(rows, title=f"Localization ({report.get('split', '')}, final iteration)")]

@@ -50,8 +50,8 @@ class Sequence:
 
     def __init__(self, cfg: DictConfig, model: torch.nn.Module, frames: list) -> None:
         seq = cfg.sequence
-        self.temperature, self.floor = calibration(model, seq.temperature, seq.floor)
-        self.fusion = SequenceFusion(search_volume(model), int(seq.frames), self.temperature, self.floor)
+        temperature, floor = calibration(model, seq.temperature, seq.floor)
+        self.fusion = SequenceFusion(search_volume(model), int(seq.frames), temperature, floor)
         self.scene = {f.token: f.scene for f in frames}
         self.odometry = simulated_odometry(
             frames,
@@ -137,8 +137,8 @@ def evaluate(
         report["single_frame"] = acc.single_frame.compute()
         report["sequence"] = {
             **OmegaConf.to_container(cfg.sequence),
-            "temperature": sequence.temperature,
-            "floor": sequence.floor,
+            "temperature": sequence.fusion.temperature,
+            "floor": sequence.fusion.floor,
         }
     report["split"], report["checkpoint"] = split, None if checkpoint is None else str(checkpoint)
     report["skipped"] = len(skipped)

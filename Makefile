@@ -4,6 +4,8 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 PYTEST_ARGS ?=
+# pytest-xdist workers for `make test`: one per core, at most 4 (each holds its own session fixtures).
+TEST_WORKERS ?= $(shell n=$$(nproc 2>/dev/null || echo 2); [ $$n -gt 4 ] && n=4; echo $$n)
 
 .PHONY: demo test test-fast lint bench clean install
 AV2_VENV := .venv-av2
@@ -31,16 +33,16 @@ $(AV2_STAMP): $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/holo demo
 
-# The whole suite (8 to 18 minutes on 2 idle cores, depending on the machine); `make test-fast` skips the
-# tests marked slow (2-process DDP, overfitting one batch, subprocess and real-extract renders).
+# The whole suite, its tests spread over TEST_WORKERS processes; `make test-fast` skips the tests marked
+# slow (2-process DDP, overfitting one batch, subprocess and real-extract renders).
 test: $(STAMP) $(AV2_STAMP)
 	$(PY) -m ruff check src tests benchmarks
-	$(PY) -m pytest -q $(PYTEST_ARGS)
+	$(PY) -m pytest -q -n $(TEST_WORKERS) $(PYTEST_ARGS)
 	HOLO_REQUIRE_AV2=1 $(AV2_VENV)/bin/python -m pytest -q -p no:cacheprovider tests/data/test_av2.py -k official_av2
 
 test-fast: $(STAMP)
 	$(PY) -m ruff check src tests benchmarks
-	$(PY) -m pytest -q -m "not slow" $(PYTEST_ARGS)
+	$(PY) -m pytest -q -n $(TEST_WORKERS) -m "not slow" $(PYTEST_ARGS)
 
 lint: $(STAMP)
 	$(PY) -m ruff check src tests benchmarks

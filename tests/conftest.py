@@ -2,11 +2,21 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
 
 from holo_testing import CONFIGS, save_checkpoint
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    # `make test` runs one pytest-xdist worker per core: a worker's torch keeps to one thread, or the
+    # workers' thread pools would oversubscribe the cores.
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        import torch
+
+        torch.set_num_threads(1)
 
 
 @pytest.fixture

@@ -142,3 +142,90 @@ def test_bad_settings_and_shapes_are_refused():
     p = torch.zeros(3, dtype=torch.float64)
     with pytest.raises(InputError, match="score volume of shape"):
         SequenceFusion(vol, 2, 30.0, -20.0).step("a", torch.zeros(3, 4, 5), p, p)
+
+
+def _drive(vol: PoseVolume, n: int = 5, seed: int = 0):
+    """n keyframes driving east with a turn: random scores, priors off the truth, the truth as odometry."""
+    g = torch.Generator().manual_seed(seed)
+    gts = [torch.tensor([4.0 * t, 0.5 * t * t, 0.08 * t], dtype=torch.float64) for t in range(n)]
+    priors = [
+        gt + (torch.rand(3, generator=g, dtype=torch.float64) - 0.5) * torch.tensor([8, 8, 0.2]) for gt in gts
+    ]
+    scores = [
+        vol.mask(torch.randn(1, *vol.volume_shape, generator=g) * 30, p[2:3].float())[0] for p in priors
+    ]
+    return scores, priors, gts
+
+
+def _smoothed(vol: PoseVolume, frames: int, future: int, scores, priors, gts, scene: str = "a"):
+    fusion = SequenceFusion(vol, frames, 30.0, -20.0, future=future)
+    out = []
+    for t, (s, p, g) in enumerate(zip(scores, priors, gts, strict=True)):
+        out += fusion.push(t, scene, s, p, g)
+    return dict(out + fusion.flush())
+
+
+def test_the_next_keyframes_count_as_the_past_of_the_reversed_drive():
+    """Smoothing is symmetric in time: keyframe t with its F next keyframes is keyframe t of the drive
+    driven backwards with its F previous ones, and past and future terms add."""
+    vol = _volume()
+    scores, priors, gts = _drive(vol)
+    future = _smoothed(vol, 0, 2, scores, priors, gts)
+    backwards = SequenceFusion(vol, 2, 30.0, -20.0)
+    n = len(scores)
+    for t in reversed(range(n)):
+        assert torch.allclose(backwards.fuse("a", scores[t], priors[t], gts[t]), future[t], atol=1e-4)
+    past, both = _smoothed(vol, 2, 0, scores, priors, gts), _smoothed(vol, 2, 2, scores, priors, gts)
+    own = _smoothed(vol, 0, 0, scores, priors, gts)
+    for t in range(n):
+        finite = torch.isfinite(own[t])
+        want = (past[t] + future[t] - own[t])[finite]
+        assert torch.allclose(both[t][finite], want, atol=1e-3)
+        assert not torch.isfinite(both[t][~finite]).any()
+    assert not torch.allclose(future[0], own[0]) and torch.allclose(future[n - 1], own[n - 1])
+
+
+def test_push_returns_each_keyframe_once_in_order_when_its_future_has_come():
+    vol = _volume()
+    scores, priors, gts = _drive(vol, 4)
+    fusion = SequenceFusion(vol, 1, 30.0, -20.0, future=2)
+    got = [
+        [k for k, _ in fusion.push(("a", t), "a", s, p, g)]
+        for t, (s, p, g) in enumerate(zip(scores, priors, gts, strict=True))
+    ]
+    assert got == [[], [], [("a", 0)], [("a", 1)]]
+    # A new drive first completes the old one's pending keyframes with the future they had.
+    first = fusion.push(("b", 0), "b", scores[0], priors[0], gts[0])
+    assert [k for k, _ in first] == [("a", 2), ("a", 3)]
+    assert [k for k, _ in fusion.flush()] == [("b", 0)] and fusion.flush() == []
+    alone = _smoothed(vol, 0, 0, scores, priors, gts)
+    assert torch.allclose(first[1][1], _smoothed(vol, 1, 2, scores, priors, gts)[3])
+    assert not torch.allclose(first[1][1], alone[3])  # its past keyframe counted
+
+
+def test_the_first_keyframe_is_resolved_by_the_next_ones():
+    """As the along-road test, backwards in time: the first keyframe prefers its decoy; its next three
+    keyframes find the truth."""
+    vol = _volume()
+    scores, priors, gts = [], [], []
+    for t in range(4):
+        gt = torch.tensor([5.0 * t, 0.0, 0.0], dtype=torch.float64)
+        prior = gt + torch.tensor([3.0 - 2 * t, 2.0, 0.05 * (t - 1)], dtype=torch.float64)
+        decoy = gt + torch.tensor([7.0 if t % 2 else -7.0, 0.0, 0.0], dtype=torch.float64)
+        scores.append(_bump_scores(vol, prior, [(gt, 100.0), (decoy, 160.0 if t == 0 else 40.0)]))
+        priors.append(prior)
+        gts.append(gt)
+    for future, worst, best in ((0, 6.0, math.inf), (3, -math.inf, 1.0)):
+        fused = _smoothed(vol, 0, future, scores, priors, gts)[0]
+        rel = vol.refine(fused[None])[0][0].double()
+        err = torch.dist(SE2(priors[0]).compose(SE2(rel)).data[:2], gts[0][:2])
+        assert worst < err < best
+
+
+def test_online_fusion_refuses_a_future():
+    vol = _volume()
+    p = torch.zeros(3, dtype=torch.float64)
+    with pytest.raises(InputError, match=r"sequence\.future must be >= 0"):
+        SequenceFusion(vol, 2, 30.0, -20.0, future=-1)
+    with pytest.raises(InputError, match="use push/flush"):
+        SequenceFusion(vol, 2, 30.0, -20.0, future=1).step("a", torch.zeros(vol.volume_shape), p, p)

@@ -67,3 +67,28 @@ def test_sequence_needs_a_search_and_valid_settings(camera_checkpoint, synth_roo
     assert "sequence.floor" in capsys.readouterr().err
     assert main([*bad, "sequence.odometry_noise_pct=-1"]) == 1
     assert "odometry noise must be >= 0" in capsys.readouterr().err
+
+
+def test_offline_smoothing_adds_the_next_keyframes(synth_root, tmp_path, capsys):
+    """``--future F``: every keyframe also fused with its drive's next F keyframes. The samples keep the
+    dataset's order; a drive's last keyframe, which has no future, is its online estimate."""
+    every = ("--split", "all", "--limit", "14")  # two drives (the validation split is one)
+    online = _eval(synth_root, tmp_path / "a.json", *every, "--sequence", "1")
+    capsys.readouterr()
+    smooth = _eval(synth_root, tmp_path / "b.json", *every, "--sequence", "1", "--future", "2")
+    assert "sequence of 1 past and 2 next keyframes" in capsys.readouterr().out
+    assert smooth["sequence"]["future"] == 2 and online["sequence"]["future"] == 0
+    assert smooth["samples"]["token"] == online["samples"]["token"]
+    assert smooth["single_frame"] == online["single_frame"]
+    scenes, a, b = (
+        online["samples"]["scene"],
+        online["samples"]["position_m"],
+        smooth["samples"]["position_m"],
+    )
+    last = [i for i in range(len(scenes)) if i + 1 == len(scenes) or scenes[i + 1] != scenes[i]]
+    assert len(last) > 1
+    assert all(b[i] == pytest.approx(a[i], abs=1e-6) for i in last)
+    assert any(b[i] != pytest.approx(a[i], abs=1e-3) for i in range(len(a)) if i not in last)
+    # Only the next keyframes: the first of a drive is no longer its own estimate alone.
+    ahead = _eval(synth_root, tmp_path / "c.json", *every, "--future", "2")
+    assert ahead["sequence"]["frames"] == 0 and ahead["n"] == online["n"]

@@ -39,6 +39,8 @@ def _eval(args: argparse.Namespace) -> int:
         overrides.append(f"grid.bev.mpp={args.bev_mpp}")
     if args.sequence is not None:
         overrides.append(f"sequence.frames={args.sequence}")
+    if args.future is not None:
+        overrides.append(f"sequence.future={args.future}")
     if config is None:
         if args.checkpoint is None:
             raise InputError("holo eval needs a CONFIG, a --checkpoint, or both")
@@ -96,6 +98,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=int,
         metavar="K",
         help="fuse each keyframe's search with its drive's K previous keyframes by odometry (sequence.*)",
+    )
+    e.add_argument(
+        "--future",
+        type=int,
+        metavar="F",
+        help="offline smoothing: also fuse the drive's F next keyframes (sequence.future)",
     )
     e.add_argument("--workers", type=int, default=0, help="data loader worker processes")
     e.add_argument("--device", default="cpu", help="cpu or cuda[:N]")

@@ -291,10 +291,12 @@ class TrainSection:
 @dataclass
 class SequenceSection:
     """Sequential localization in evaluation (``holo.inference.sequence``, holo's addition): each
-    keyframe's search fused with the last ``frames`` keyframes of its drive, carried by odometry
-    simulated from the ego poses (``holo.data.odometry``). 0 frames: every keyframe alone."""
+    keyframe's search fused with the last ``frames`` keyframes of its drive (and offline with the next
+    ``future`` ones), carried by odometry simulated from the ego poses (``holo.data.odometry``). 0
+    frames and 0 future: every keyframe alone."""
 
     frames: int = 0
+    future: int = 0  # offline smoothing: also the next keyframes of the drive (each estimate waits)
     # Each keyframe's posterior is softmax(scores / temperature); a past keyframe contributes no less
     # than the floor (nats). Unset: the model's (holo.inference.sequence.calibration; the search's
     # 100 / -60, the learned matcher's 1 / -20).

@@ -10,13 +10,16 @@ where the search's posterior of s is read (trilinear in shift and yaw), and the 
 with c a candidate relative to the prior of t (forward, left, yaw in its heading-up tile), O the
 odometry poses and P = softmax(score / temperature) over each keyframe's candidates. The floor keeps
 one keyframe's confident mistake, or a candidate outside another keyframe's search, from vetoing a
-pose the others support. Only past keyframes are used: the estimate is available online.
+pose the others support. With the past keyframes alone (``future=0``) the estimate is available
+online; offline smoothing (``future=F``) also sums the drive's next F keyframes, the same way, so a
+keyframe's estimate waits for them (``push`` / ``flush``).
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Hashable
 from dataclasses import dataclass
 from typing import Any
 
@@ -48,7 +51,7 @@ def search_volume(model: torch.nn.Module) -> PoseVolume:
     volume = model if isinstance(model, PoseVolume) else getattr(model, "coarse", None)
     if not isinstance(volume, PoseVolume) or getattr(model, "coarse_iterations", 0) != 0:
         raise InputError(
-            "sequence.frames > 0 needs a model whose estimate is an exhaustive search (model.name="
+            "sequence.frames or sequence.future > 0 needs a model whose estimate is an exhaustive search (model.name="
             "template or orienternet, or model.coarse.enabled with model.coarse.refine_iterations=0)"
         )
     return volume
@@ -70,19 +73,35 @@ class _Past:
     odometry: torch.Tensor  # [3] odometry pose, float64
 
 
-class SequenceFusion:
-    """Fuses a drive's keyframes in order: ``step`` once per keyframe, in time order."""
+@dataclass(frozen=True)
+class _Keyframe:
+    key: Hashable
+    own: torch.Tensor  # its log-posterior clamped at the floor, -inf outside its support
+    inside: torch.Tensor  # flat indices of its support's candidates
+    past: _Past | None  # what other keyframes read of it (None: nothing searched, nothing to read)
 
-    def __init__(self, volume: PoseVolume, frames: int, temperature: float, floor: float) -> None:
+
+class SequenceFusion:
+    """Fuses a drive's keyframes given in time order: ``step`` (online, ``future=0``) or ``push`` and
+    ``flush`` (any ``future``) once per keyframe."""
+
+    def __init__(
+        self, volume: PoseVolume, frames: int, temperature: float, floor: float, future: int = 0
+    ) -> None:
         if frames < 0:
             raise InputError(f"sequence.frames must be >= 0, got {frames}")
+        if future < 0:
+            raise InputError(f"sequence.future must be >= 0, got {future}")
         if not temperature > 0:
             raise InputError(f"sequence.temperature must be > 0, got {temperature}")
         if not (floor < 0 and math.isfinite(floor)):
             raise InputError(f"sequence.floor must be a finite log-probability < 0, got {floor}")
-        self.volume, self.frames, self.temperature, self.floor = volume, frames, temperature, floor
+        self.volume, self.frames, self.future = volume, frames, future
+        self.temperature, self.floor = temperature, floor
         self.scene: str | None = None
-        self.past: deque[_Past] = deque(maxlen=max(frames, 1))
+        # The keyframe to fuse next is `future` from the end, with up to `frames` before it.
+        self.window: deque[_Keyframe] = deque(maxlen=frames + future + 1)
+        self._pending = 0  # keyframes at the window's end not yet fused
         ns = volume.volume_shape[1]
         r, mpp = volume.shift_px, volume.map_grid.mpp
         sv = (torch.arange(ns, dtype=torch.float32) - r) * -mpp  # refine's cell -> metres (f or l)
@@ -90,8 +109,10 @@ class SequenceFusion:
         self._yaw = volume.yaws.double().cpu()
 
     def reset(self) -> None:
+        """Forget the drive (its keyframes still pending are dropped: ``flush`` first to keep them)."""
         self.scene = None
-        self.past.clear()
+        self.window.clear()
+        self._pending = 0
 
     def source_cells(self, prior_t: torch.Tensor, odo_t: torch.Tensor, past: _Past) -> torch.Tensor:
         """[n_yaw, 2r+1, 2r+1, 3] continuous (yaw step, row, column) of keyframe t's candidates in the
@@ -119,36 +140,77 @@ class SequenceFusion:
         out = F.grid_sample(log_post[None, None], g, align_corners=True, padding_mode="zeros")
         return out.view(cells.shape[:-1])
 
-    def fuse(
-        self, scene: str, score: torch.Tensor, prior: torch.Tensor, odometry: torch.Tensor
-    ) -> torch.Tensor:
-        """One keyframe: its search scores [n_yaw, 2r+1, 2r+1] (-inf outside the support), its prior [3]
-        and odometry pose [3] (world frame and any fixed odometry frame of the drive) -> the fused
-        log-posterior over its candidates (-inf outside its support; its own log-posterior for the
-        first keyframe of a drive or ``frames=0``). Keyframes must come in time order."""
+    def _keyframe(
+        self, key: Hashable, score: torch.Tensor, prior: torch.Tensor, odometry: torch.Tensor
+    ) -> _Keyframe:
         if score.shape != self.volume.volume_shape:
             raise InputError(
                 f"sequence: a score volume of shape {tuple(score.shape)}, expected {self.volume.volume_shape}"
             )
-        if scene != self.scene:
-            self.reset()
-            self.scene = scene
         score = score.float()
         finite = torch.isfinite(score)
-        if not finite.any():  # nothing searched: nothing to fuse or to remember
-            return score
+        inside = finite.flatten().nonzero()[:, 0]
+        if not len(inside):  # nothing searched: nothing to fuse or for others to read
+            return _Keyframe(key, score, inside, None)
         log_post = torch.log_softmax((score / self.temperature).flatten(), 0).view_as(score)
-        fused = log_post.clamp(min=self.floor).masked_fill(~finite, float("-inf"))
-        prior, odometry = prior.double().cpu(), odometry.double().cpu()
-        if self.frames:
-            inside = finite.flatten().nonzero()[:, 0]  # only the candidates of this keyframe's support
-            flat = fused.view(-1)
-            for past in self.past:
-                cells = self.source_cells(prior, odometry, past).view(-1, 3).to(score.device)[inside]
-                flat.index_add_(0, inside, self._read(cells, past.log_post))
-            shifted = (log_post.clamp(min=self.floor) - self.floor).masked_fill(~finite, 0.0)
-            self.past.append(_Past(shifted, prior, odometry))
-        return fused
+        own = log_post.clamp(min=self.floor).masked_fill(~finite, float("-inf"))
+        shifted = (log_post.clamp(min=self.floor) - self.floor).masked_fill(~finite, 0.0)
+        return _Keyframe(key, own, inside, _Past(shifted, prior.double().cpu(), odometry.double().cpu()))
+
+    def _fused(self, j: int) -> tuple[Hashable, torch.Tensor]:
+        """Keyframe ``j`` of the window with up to ``frames`` keyframes before it and ``future`` after."""
+        kf = self.window[j]
+        if kf.past is None:
+            return kf.key, kf.own
+        fused = kf.own.clone()
+        flat = fused.view(-1)
+        lo, hi = max(0, j - self.frames), min(len(self.window), j + self.future + 1)
+        for i in range(lo, hi):
+            other = self.window[i].past
+            if i == j or other is None:
+                continue
+            cells = self.source_cells(kf.past.prior, kf.past.odometry, other).view(-1, 3)
+            flat.index_add_(0, kf.inside, self._read(cells.to(flat.device)[kf.inside], other.log_post))
+        return kf.key, fused
+
+    def push(
+        self,
+        key: Hashable,
+        scene: str,
+        score: torch.Tensor,
+        prior: torch.Tensor,
+        odometry: torch.Tensor,
+    ) -> list[tuple[Hashable, torch.Tensor]]:
+        """One keyframe, in time order: its search scores [n_yaw, 2r+1, 2r+1] (-inf outside the support),
+        prior [3] and odometry pose [3] (world frame and any fixed odometry frame of the drive) ->
+        ``(key, fused log-posterior)`` of every keyframe that is now complete: the one ``future``
+        keyframes back, and first those of the previous drive still pending when ``scene`` changes."""
+        ready = self.flush() if scene != self.scene else []
+        self.scene = scene
+        self.window.append(self._keyframe(key, score, prior, odometry))
+        self._pending += 1
+        if self._pending > self.future:
+            self._pending -= 1
+            ready.append(self._fused(len(self.window) - 1 - self.future))
+        return ready
+
+    def flush(self) -> list[tuple[Hashable, torch.Tensor]]:
+        """The drive's pending keyframes, fused with the future keyframes they have; then a new drive."""
+        n = len(self.window)
+        ready = [self._fused(j) for j in range(n - self._pending, n)]
+        self.reset()
+        return ready
+
+    def fuse(
+        self, scene: str, score: torch.Tensor, prior: torch.Tensor, odometry: torch.Tensor
+    ) -> torch.Tensor:
+        """Online (``future=0``): one keyframe's fused log-posterior over its candidates (-inf outside
+        its support; its own log-posterior for the first keyframe of a drive or ``frames=0``)."""
+        if self.future:
+            raise InputError(
+                "sequence.future > 0 waits for the next keyframes: use push/flush, not fuse/step"
+            )
+        return self.push(None, scene, score, prior, odometry)[-1][1]
 
     def step(
         self, scene: str, score: torch.Tensor, prior: torch.Tensor, odometry: torch.Tensor

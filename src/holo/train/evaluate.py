@@ -44,14 +44,51 @@ def build_module(cfg: DictConfig, checkpoint: str | Path | None) -> HoloModule:
     return HoloModule(cfg).eval()
 
 
+#: What ``EvalAccumulator.update`` and the report read of a batch.
+_BATCH_KEYS = ("token", "pose_prior", "pose_gt", "bev_target", "map_target")
+
+
+def _take(d: dict, i: int, keys, b: int) -> dict:
+    """Sample ``i`` of a batch or output dict of ``b`` samples as a batch of one: its tensors, lists of
+    tensors (per iteration) and lists (tokens) over the batch; other entries (scalars) are left out."""
+    per_sample = lambda v: isinstance(v, torch.Tensor) and v.dim() > 0 and len(v) == b  # noqa: E731
+    out = {}
+    for k in keys:
+        v = d[k]
+        if per_sample(v):
+            out[k] = v[i : i + 1]
+        elif isinstance(v, list) and v and all(per_sample(t) for t in v):
+            out[k] = [t[i : i + 1] for t in v]
+        elif isinstance(v, list) and len(v) == b and not any(isinstance(t, torch.Tensor) for t in v):
+            out[k] = [v[i]]
+    return out
+
+
+def _cat(parts: list[dict]) -> dict:
+    """``_take``'s samples back into one batch."""
+    out = {}
+    for k, v in parts[0].items():
+        if isinstance(v, torch.Tensor):
+            out[k] = torch.cat([p[k] for p in parts])
+        elif v and isinstance(v[0], torch.Tensor):
+            out[k] = [torch.cat([p[k][j] for p in parts]) for j in range(len(v))]
+        else:
+            out[k] = [x for p in parts for x in p[k]]
+    return out
+
+
 class Sequence:
     """Sequential localization in ``evaluate``: the model's search volumes of each drive's keyframes
-    fused over ``sequence.frames`` past keyframes (``holo.inference.sequence``)."""
+    fused over ``sequence.frames`` past and ``sequence.future`` next keyframes
+    (``holo.inference.sequence``). With future keyframes a keyframe's estimate waits for them, so
+    ``push`` and ``flush`` return the samples that are complete, in the dataset's order."""
 
     def __init__(self, cfg: DictConfig, model: torch.nn.Module, frames: list) -> None:
         seq = cfg.sequence
         temperature, floor = calibration(model, seq.temperature, seq.floor)
-        self.fusion = SequenceFusion(search_volume(model), int(seq.frames), temperature, floor)
+        self.fusion = SequenceFusion(
+            search_volume(model), int(seq.frames), temperature, floor, int(seq.future)
+        )
         self.scene = {f.token: f.scene for f in frames}
         self.odometry = simulated_odometry(
             frames,
@@ -61,23 +98,40 @@ class Sequence:
             float(seq.odometry_scale_pct),
             float(seq.odometry_drift_deg_per_100m),
         )
+        self._waiting: dict[str, tuple[dict, dict]] = {}
 
-    def fuse(self, out: dict, batch: dict, acc: EvalAccumulator) -> dict:
-        """The output with its estimate replaced by the fused one; the keyframe's own goes to ``acc``'s
-        single-frame metrics."""
+    def push(self, out: dict, batch: dict, acc: EvalAccumulator) -> tuple[dict, dict] | None:
+        """A batch's outputs; the keyframe's own estimates go to ``acc``'s single-frame metrics. Returns
+        (outputs, batch) of the samples now complete, their estimates replaced by the fused ones."""
         acc.single_frame.update(world_poses(batch["pose_prior"], out["pose_tile"][-1]), batch["pose_gt"])
-        poses, margins = [], []
+        keys, b = [k for k in out if k != "pose_volume"], len(batch["token"])
+        ready = []
         for i, token in enumerate(batch["token"]):
+            self._waiting[token] = (_take(out, i, keys, b), _take(batch, i, _BATCH_KEYS, b))
             odo = torch.tensor(self.odometry[token], dtype=torch.float64)
-            pose, _, margin = self.fusion.step(
-                self.scene[token], out["pose_volume"][i], batch["pose_prior"][i], odo
+            ready += self.fusion.push(
+                token, self.scene[token], out["pose_volume"][i], batch["pose_prior"][i], odo
             )
-            poses.append(pose)
-            margins.append(margin)
-        return {
-            **out,
-            **self.fusion.outputs(torch.stack(poses).to(out["pose_tile"][-1]), torch.stack(margins)),
-        }
+        return self._complete(ready)
+
+    def flush(self) -> tuple[dict, dict] | None:
+        """The last drive's keyframes still waiting for future ones."""
+        return self._complete(self.fusion.flush())
+
+    def _complete(self, ready: list) -> tuple[dict, dict] | None:
+        if not ready:
+            return None
+        poses, margins, outs, batches = [], [], [], []
+        for token, fused in ready:
+            pose, _, margin = self.fusion.volume.refine(fused[None])
+            poses.append(pose[0])
+            margins.append(margin[0])
+            out, batch = self._waiting.pop(token)
+            outs.append(out)
+            batches.append(batch)
+        out = _cat(outs)
+        fused = self.fusion.outputs(torch.stack(poses).to(out["pose_tile"][-1]), torch.stack(margins))
+        return {**out, **fused}, _cat(batches)
 
 
 def evaluate(
@@ -106,9 +160,20 @@ def evaluate(
         collate_fn=collate,
     )
     acc = EvalAccumulator(float(cfg.grid.bev.mpp))
-    sequence = Sequence(cfg, module.model, ds.frames) if int(cfg.sequence.frames) > 0 else None
+    fuse = int(cfg.sequence.frames) > 0 or int(cfg.sequence.future) > 0
+    sequence = Sequence(cfg, module.model, ds.frames) if fuse else None
     tokens: list[str] = []
     skipped: list[str] = []
+
+    def update(done: tuple[dict, dict] | None) -> None:
+        if done is None:
+            return
+        out, batch = done
+        acc.update(out, batch)
+        if "confidence" in out:  # a model's own confidence replaces the one read off its iterates
+            acc.confidence[-1] = out["confidence"].detach().double().cpu().numpy()
+        tokens.extend(batch["token"])
+
     with torch.inference_mode():
         for batch in tqdm(loader, desc=f"eval {split}", unit="batch"):
             skipped += batch.get("skipped", [])
@@ -116,12 +181,9 @@ def evaluate(
                 continue
             batch = {k: v.to(device) if isinstance(v, torch.Tensor) else v for k, v in batch.items()}
             out = module(batch)
-            if sequence is not None:
-                out = sequence.fuse(out, batch, acc)
-            acc.update(out, batch)
-            if "confidence" in out:  # a model's own confidence replaces the one read off its iterates
-                acc.confidence[-1] = out["confidence"].detach().double().cpu().numpy()
-            tokens += list(batch["token"])
+            update((out, batch) if sequence is None else sequence.push(out, batch, acc))
+        if sequence is not None:
+            update(sequence.flush())
     report = acc.report()
     if acc.per_iteration:
         # Per-sample final errors with their scene, for paired and scene-bootstrap comparisons of runs.
@@ -160,7 +222,12 @@ def _same_metrics(a: dict, b: dict, tol: float = 1e-3) -> bool:
 def report_text(report: dict, name: str = "HOLO") -> str:
     """The paper's tables as text: final iteration, per iteration, lateral/longitudinal, IoU."""
     seq = report.get("sequence")
-    rows = {name if seq is None else f"{name}, sequence of {seq['frames']} past keyframes": report}
+    if seq is None:
+        title = name
+    else:
+        title = f"{name}, sequence of {seq['frames']} past"
+        title += f" and {seq['future']} next keyframes" if seq.get("future") else " keyframes"
+    rows = {title: report}
     if "single_frame" in report:
         rows["each keyframe alone"] = report["single_frame"]
     if "coarse" in report and not _same_metrics(report["coarse"], report.get("single_frame", report)):

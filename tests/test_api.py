@@ -143,6 +143,23 @@ def test_sequence_localizer_matches_the_sequence_evaluation(synth_root, tmp_path
     OmegaConf.update(cfg, "sequence.frames", 2)
     report = evaluate(cfg, ckpt, limit=n)
     np.testing.assert_allclose(errors, report["samples"]["position_m"], atol=1e-3)
+    # Offline smoothing: each keyframe also fused with the next one, returned once that one is pushed.
+    smooth, done = loc.sequence(frames=2, future=1), []
+    for i in range(n):
+        imgs, k, r, t = _inputs(ds, i)
+        prior, gt = ds[i]["pose_prior"].numpy(), np.asarray(ds.frames[i].ego_pose)
+        ready = smooth.push(i, ds.frames[i].scene, imgs, k, r, t, prior, gt, sd)
+        assert [key for key, _ in ready] == ([i - 1] if i else [])
+        done += ready
+    last = smooth.flush()
+    assert [key for key, _ in last] == [n - 1] and smooth.flush() == []
+    smoothed = [np.hypot(*(res.pose[0, :2] - ds.frames[key].ego_pose[:2])) for key, res in done + last]
+    OmegaConf.update(cfg, "sequence.future", 1)
+    report = evaluate(cfg, ckpt, limit=n)
+    np.testing.assert_allclose(smoothed, report["samples"]["position_m"], atol=1e-3)
+    np.testing.assert_allclose(smoothed[-1], errors[-1], atol=1e-6)  # the last has no next keyframe
+    with pytest.raises(InputError, match="use push/flush"):
+        smooth.localize("d", imgs, k, r, t, prior, gt, sd)
     with pytest.raises(InputError, match="one rig at a time"):
         seq.localize(
             "d",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import warnings
+from collections.abc import Hashable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -85,12 +86,17 @@ class Localizer:
         return a if a.ndim == len(shape) + 1 else a[None]
 
     def sequence(
-        self, frames: int = 8, temperature: float | None = None, floor: float | None = None
+        self,
+        frames: int = 8,
+        temperature: float | None = None,
+        floor: float | None = None,
+        future: int = 0,
     ) -> SequenceLocalizer:
         """A localizer of drives, keyframe by keyframe, each fused with the last ``frames`` of its drive
+        and, offline (``future > 0``: ``push`` / ``flush``), with its next ``future`` ones
         (``holo.inference.sequence``; temperature and floor default to the config's ``sequence``, and
         where that leaves them unset to the model's, ``holo.inference.sequence.calibration``)."""
-        return SequenceLocalizer(self, frames, temperature, floor)
+        return SequenceLocalizer(self, frames, temperature, floor, future)
 
     def localize(
         self,
@@ -182,10 +188,16 @@ class Localizer:
 
 class SequenceLocalizer:
     """Localizes a drive's keyframes in time order, each fused with the search posteriors of the last
-    ``frames`` keyframes of the same drive, carried by the odometry (``Localizer.sequence``)."""
+    ``frames`` keyframes of the same drive, carried by the odometry (``Localizer.sequence``): online
+    with ``localize``, or smoothed offline with the next ``future`` keyframes too (``push``, ``flush``)."""
 
     def __init__(
-        self, localizer: Localizer, frames: int, temperature: float | None, floor: float | None
+        self,
+        localizer: Localizer,
+        frames: int,
+        temperature: float | None,
+        floor: float | None,
+        future: int = 0,
     ) -> None:
         seq, model = localizer.cfg.sequence, localizer.model
         self.localizer = localizer
@@ -194,7 +206,8 @@ class SequenceLocalizer:
             seq.temperature if temperature is None else temperature,
             seq.floor if floor is None else floor,
         )
-        self.fusion = SequenceFusion(search_volume(model), frames, temperature, floor)
+        self.fusion = SequenceFusion(search_volume(model), frames, temperature, floor, future)
+        self._priors: dict[Hashable, np.ndarray] = {}  # the priors of keyframes pushed, not yet returned
 
     def localize(
         self,
@@ -210,17 +223,59 @@ class SequenceLocalizer:
     ) -> LocalizationResult:
         """One keyframe of ``drive`` (a new name starts a new drive): the arguments of
         ``Localizer.localize`` for one rig, plus its odometry pose [3] (x, y, yaw in any frame fixed for
-        the drive). ``confidence`` grows with the fused posterior's margin (``SequenceFusion.outputs``)."""
+        the drive). ``confidence`` grows with the fused posterior's margin (``SequenceFusion.outputs``).
+        Online only: with ``future > 0`` use ``push`` and ``flush``."""
+        if self.fusion.future:
+            raise InputError(
+                "a sequence with future > 0 waits for the next keyframes: use push/flush, not localize"
+            )
+        ((_, result),) = self.push(
+            None, drive, images, intrinsics, sensor2ego_rot, sensor2ego_trans, prior, odometry, osm, origin
+        )
+        return result
+
+    def push(
+        self,
+        key: Hashable,
+        drive: str,
+        images,
+        intrinsics,
+        sensor2ego_rot,
+        sensor2ego_trans,
+        prior,
+        odometry,
+        osm: str | Path | OSMMap | CityRaster,
+        origin: str | tuple[float, float] | None = None,
+    ) -> list[tuple[Hashable, LocalizationResult]]:
+        """One keyframe, named ``key``, with the arguments of ``localize`` -> ``(key, result)`` of every
+        keyframe now complete: the one ``future`` keyframes back, and first the previous drive's
+        pending ones when ``drive`` changes. ``flush`` after a drive's last keyframe returns the rest."""
         odo = self.localizer._check("odometry", odometry, (3,))
         if len(odo) != 1 or len(self.localizer._check("prior", prior, (3,))) != 1:
             raise InputError("a sequence localizes one rig at a time: prior and odometry must be [3]")
+        if key in self._priors:
+            raise InputError(f"keyframe key {key!r} is already pending in this sequence")
         out, prior_t = self.localizer._run(
             images, intrinsics, sensor2ego_rot, sensor2ego_trans, prior, osm, origin
         )
-        pose, _, margin = self.fusion.step(
-            drive, out["pose_volume"][0], torch.from_numpy(prior_t[0]), torch.from_numpy(odo[0])
+        self._priors[key] = prior_t
+        ready = self.fusion.push(
+            key, drive, out["pose_volume"][0], torch.from_numpy(prior_t[0]), torch.from_numpy(odo[0])
         )
-        fused = self.fusion.outputs(pose[None].to(out["pose_tile"][-1]), margin[None])
-        result = self.localizer._result(fused, prior_t)
-        result.confidence = fused["confidence"].double().cpu().numpy()
-        return result
+        return self._results(ready)
+
+    def flush(self) -> list[tuple[Hashable, LocalizationResult]]:
+        """The pending keyframes of the drive, fused with the next keyframes they have; then a new drive."""
+        return self._results(self.fusion.flush())
+
+    def _results(
+        self, ready: list[tuple[Hashable, torch.Tensor]]
+    ) -> list[tuple[Hashable, LocalizationResult]]:
+        results = []
+        for key, fused_score in ready:
+            pose, _, margin = self.fusion.volume.refine(fused_score[None])
+            fused = self.fusion.outputs(pose, margin)
+            result = self.localizer._result(fused, self._priors.pop(key))
+            result.confidence = fused["confidence"].double().cpu().numpy()
+            results.append((key, result))
+        return results

@@ -151,6 +151,8 @@ def test_sequence_localizer_matches_the_sequence_evaluation(synth_root, tmp_path
         ready = smooth.push(i, ds.frames[i].scene, imgs, k, r, t, prior, gt, sd)
         assert [key for key, _ in ready] == ([i - 1] if i else [])
         done += ready
+    with pytest.raises(InputError, match="already pending"):
+        smooth.push(n - 1, ds.frames[0].scene, imgs, k, r, t, prior, gt, sd)
     last = smooth.flush()
     assert [key for key, _ in last] == [n - 1] and smooth.flush() == []
     smoothed = [np.hypot(*(res.pose[0, :2] - ds.frames[key].ego_pose[:2])) for key, res in done + last]

@@ -271,10 +271,12 @@ class SequenceLocalizer:
     def _results(
         self, ready: list[tuple[Hashable, torch.Tensor]]
     ) -> list[tuple[Hashable, LocalizationResult]]:
+        if not ready:
+            return []
+        keys, pose, margin = self.fusion.estimates(ready)
         results = []
-        for key, fused_score in ready:
-            pose, _, margin = self.fusion.volume.refine(fused_score[None])
-            fused = self.fusion.outputs(pose, margin)
+        for i, key in enumerate(keys):
+            fused = self.fusion.outputs(pose[i : i + 1], margin[i : i + 1])
             result = self.localizer._result(fused, self._priors.pop(key))
             result.confidence = fused["confidence"].double().cpu().numpy()
             results.append((key, result))

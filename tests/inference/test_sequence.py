@@ -96,6 +96,12 @@ def _bump_scores(
     return vol.mask(score[None], prior[2:3])[0]
 
 
+def _step(fusion: SequenceFusion, scene: str, score, prior, odometry) -> torch.Tensor:
+    """One keyframe of an online fusion (``future=0``) -> its fused relative pose [3]."""
+    (ready,) = fusion.push(None, scene, score, prior, odometry)
+    return fusion.estimates([ready])[1][0]
+
+
 def test_past_keyframes_resolve_an_along_road_ambiguity():
     """Each keyframe sees the truth and a decoy 7 m further along the road, at a new place each time;
     the last keyframe prefers its decoy. Alone it is 7 m off; with its past it finds the truth."""
@@ -108,7 +114,7 @@ def test_past_keyframes_resolve_an_along_road_ambiguity():
         decoy = gt + torch.tensor([7.0 if t % 2 else -7.0, 0.0, 0.0], dtype=torch.float64)
         score = _bump_scores(vol, prior, [(gt, 100.0), (decoy, 160.0 if t == 3 else 40.0)])
         alone, _, _ = vol.refine(score[None])
-        fused, _, _ = fusion.step("drive", score, prior, gt)
+        fused = _step(fusion, "drive", score, prior, gt)
         world = lambda rel: SE2(prior).compose(SE2(rel.double())).data  # noqa: E731,B023
         errors.append((torch.dist(world(alone[0])[:2], gt[:2]), torch.dist(world(fused)[:2], gt[:2])))
     alone_err, fused_err = errors[-1]
@@ -123,11 +129,11 @@ def test_first_keyframe_and_zero_frames_are_the_search_itself():
     p = torch.tensor([0.0, 0.0, 0.1], dtype=torch.float64)
     alone = [vol.refine(s[None])[0][0] for s in scores]
     single = SequenceFusion(vol, 0, 30.0, -20.0)
-    assert all(torch.allclose(single.step("a", s, p, p)[0], a) for s, a in zip(scores, alone, strict=True))
+    assert all(torch.allclose(_step(single, "a", s, p, p), a) for s, a in zip(scores, alone, strict=True))
     fusion = SequenceFusion(vol, 2, 30.0, -20.0)
-    assert torch.allclose(fusion.step("a", scores[0], p, p)[0], alone[0])
-    assert not torch.allclose(fusion.step("a", scores[1], p, p)[0], alone[1])
-    assert torch.allclose(fusion.step("b", scores[2], p, p)[0], alone[2])  # a new drive forgets "a"
+    assert torch.allclose(_step(fusion, "a", scores[0], p, p), alone[0])
+    assert not torch.allclose(_step(fusion, "a", scores[1], p, p), alone[1])
+    assert torch.allclose(_step(fusion, "b", scores[2], p, p), alone[2])  # a new drive forgets "a"
 
 
 def test_bad_settings_and_shapes_are_refused():
@@ -141,7 +147,9 @@ def test_bad_settings_and_shapes_are_refused():
             SequenceFusion(vol, frames, temperature, floor)
     p = torch.zeros(3, dtype=torch.float64)
     with pytest.raises(InputError, match="score volume of shape"):
-        SequenceFusion(vol, 2, 30.0, -20.0).step("a", torch.zeros(3, 4, 5), p, p)
+        SequenceFusion(vol, 2, 30.0, -20.0).push(0, "a", torch.zeros(3, 4, 5), p, p)
+    with pytest.raises(InputError, match="no fused keyframe"):
+        SequenceFusion(vol, 2, 30.0, -20.0, future=1).estimates([])
 
 
 def _drive(vol: PoseVolume, n: int = 5, seed: int = 0):
@@ -174,7 +182,9 @@ def test_the_next_keyframes_count_as_the_past_of_the_reversed_drive():
     backwards = SequenceFusion(vol, 2, 30.0, -20.0)
     n = len(scores)
     for t in reversed(range(n)):
-        assert torch.allclose(backwards.fuse("a", scores[t], priors[t], gts[t]), future[t], atol=1e-4)
+        assert torch.allclose(
+            backwards.push(t, "a", scores[t], priors[t], gts[t])[0][1], future[t], atol=1e-4
+        )
     past, both = _smoothed(vol, 2, 0, scores, priors, gts), _smoothed(vol, 2, 2, scores, priors, gts)
     own = _smoothed(vol, 0, 0, scores, priors, gts)
     for t in range(n):
@@ -222,10 +232,6 @@ def test_the_first_keyframe_is_resolved_by_the_next_ones():
         assert worst < err < best
 
 
-def test_online_fusion_refuses_a_future():
-    vol = _volume()
-    p = torch.zeros(3, dtype=torch.float64)
+def test_a_negative_future_is_refused():
     with pytest.raises(InputError, match=r"sequence\.future must be >= 0"):
-        SequenceFusion(vol, 2, 30.0, -20.0, future=-1)
-    with pytest.raises(InputError, match="use push/flush"):
-        SequenceFusion(vol, 2, 30.0, -20.0, future=1).step("a", torch.zeros(vol.volume_shape), p, p)
+        SequenceFusion(_volume(), 2, 30.0, -20.0, future=-1)

@@ -82,8 +82,8 @@ class _Keyframe:
 
 
 class SequenceFusion:
-    """Fuses a drive's keyframes given in time order: ``step`` (online, ``future=0``) or ``push`` and
-    ``flush`` (any ``future``) once per keyframe."""
+    """Fuses a drive's keyframes given in time order (``push`` once per keyframe, ``flush`` after a
+    drive's last), then ``estimates`` and ``outputs`` read the fused posteriors as a model's estimates."""
 
     def __init__(
         self, volume: PoseVolume, frames: int, temperature: float, floor: float, future: int = 0
@@ -101,7 +101,6 @@ class SequenceFusion:
         self.scene: str | None = None
         # The keyframe to fuse next is `future` from the end, with up to `frames` before it.
         self.window: deque[_Keyframe] = deque(maxlen=frames + future + 1)
-        self._pending = 0  # keyframes at the window's end not yet fused
         ns = volume.volume_shape[1]
         r, mpp = volume.shift_px, volume.map_grid.mpp
         sv = (torch.arange(ns, dtype=torch.float32) - r) * -mpp  # refine's cell -> metres (f or l)
@@ -112,7 +111,11 @@ class SequenceFusion:
         """Forget the drive (its keyframes still pending are dropped: ``flush`` first to keep them)."""
         self.scene = None
         self.window.clear()
-        self._pending = 0
+
+    @property
+    def pending(self) -> int:
+        """Keyframes at the window's end not yet returned: those still waiting for their future."""
+        return min(len(self.window), self.future)
 
     def source_cells(self, prior_t: torch.Tensor, odo_t: torch.Tensor, past: _Past) -> torch.Tensor:
         """[n_yaw, 2r+1, 2r+1, 3] continuous (yaw step, row, column) of keyframe t's candidates in the
@@ -188,39 +191,29 @@ class SequenceFusion:
         ready = self.flush() if scene != self.scene else []
         self.scene = scene
         self.window.append(self._keyframe(key, score, prior, odometry))
-        self._pending += 1
-        if self._pending > self.future:
-            self._pending -= 1
+        if len(self.window) > self.future:
             ready.append(self._fused(len(self.window) - 1 - self.future))
         return ready
 
     def flush(self) -> list[tuple[Hashable, torch.Tensor]]:
         """The drive's pending keyframes, fused with the future keyframes they have; then a new drive."""
         n = len(self.window)
-        ready = [self._fused(j) for j in range(n - self._pending, n)]
+        ready = [self._fused(j) for j in range(n - self.pending, n)]
         self.reset()
         return ready
 
-    def fuse(
-        self, scene: str, score: torch.Tensor, prior: torch.Tensor, odometry: torch.Tensor
-    ) -> torch.Tensor:
-        """Online (``future=0``): one keyframe's fused log-posterior over its candidates (-inf outside
-        its support; its own log-posterior for the first keyframe of a drive or ``frames=0``)."""
-        if self.future:
-            raise InputError(
-                "sequence.future > 0 waits for the next keyframes: use push/flush, not fuse/step"
-            )
-        return self.push(None, scene, score, prior, odometry)[-1][1]
-
-    def step(
-        self, scene: str, score: torch.Tensor, prior: torch.Tensor, odometry: torch.Tensor
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """``fuse`` then ``PoseVolume.refine``: (relative pose [3], fused score, margin)."""
-        pose, best, margin = self.volume.refine(self.fuse(scene, score, prior, odometry)[None])
-        return pose[0], best[0], margin[0]
+    def estimates(
+        self, ready: list[tuple[Hashable, torch.Tensor]]
+    ) -> tuple[list[Hashable], torch.Tensor, torch.Tensor]:
+        """``push`` / ``flush``'s fused log-posteriors, refined together (``PoseVolume.refine``) -> their
+        keys, relative poses [B, 3] (forward m, left m, yaw rad in the prior's tile) and margins [B]."""
+        if not ready:
+            raise InputError("sequence: no fused keyframe to estimate (push returned none yet)")
+        pose, _, margin = self.volume.refine(torch.stack([fused for _, fused in ready]))
+        return [key for key, _ in ready], pose, margin
 
     def outputs(self, pose: torch.Tensor, margin: torch.Tensor) -> dict[str, Any]:
-        """Fused estimates [B, 3] and their margins [B] (``step``'s) as a model's final-estimate outputs:
+        """Fused estimates [B, 3] and their margins [B] (``estimates``') as a model's final-estimate outputs:
         pose states (docs/model.md) and ``confidence`` (monotone in the margin)."""
         states = stack_states([pose_state(pose, self.volume.bev_grid, self.volume.map_grid)])
         return {**states, "confidence": margin_confidence(margin)}

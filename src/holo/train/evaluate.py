@@ -121,17 +121,11 @@ class Sequence:
     def _complete(self, ready: list) -> tuple[dict, dict] | None:
         if not ready:
             return None
-        poses, margins, outs, batches = [], [], [], []
-        for token, fused in ready:
-            pose, _, margin = self.fusion.volume.refine(fused[None])
-            poses.append(pose[0])
-            margins.append(margin[0])
-            out, batch = self._waiting.pop(token)
-            outs.append(out)
-            batches.append(batch)
-        out = _cat(outs)
-        fused = self.fusion.outputs(torch.stack(poses).to(out["pose_tile"][-1]), torch.stack(margins))
-        return {**out, **fused}, _cat(batches)
+        tokens, pose, margin = self.fusion.estimates(ready)
+        outs, batches = zip(*(self._waiting.pop(token) for token in tokens), strict=True)
+        out = _cat(list(outs))
+        fused = self.fusion.outputs(pose.to(out["pose_tile"][-1]), margin)
+        return {**out, **fused}, _cat(list(batches))
 
 
 def evaluate(

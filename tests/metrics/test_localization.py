@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from holo.metrics import IoUAccumulator, LocalizationMetrics, format_table, pose_errors
+from holo.metrics import IoUAccumulator, LocalizationMetrics, format_table, pose_errors, stratified
 
 
 def test_known_errors_including_yaw_across_pi():
@@ -69,3 +69,15 @@ def test_iou():
     iou = acc.compute()
     assert iou["road"] == pytest.approx(50.0)
     assert math.isnan(iou["building"])
+
+
+def test_stratified_puts_each_sample_in_the_band_of_its_key():
+    m = LocalizationMetrics()
+    gt = torch.zeros(4, 3, dtype=torch.float64)
+    m.update(torch.tensor([[0.5, 0, 0], [3.0, 0, 0], [0, 7.0, 0], [0, 0, 0.1]], dtype=torch.float64), gt)
+    bands = stratified(m, np.array([0.0, 1.0, 9.99, 50.0]), (0.0, 1.0, 10.0, math.inf))
+    assert [b["n"] for b in bands.values()] == [1, 2, 1]  # an edge belongs to the band above it
+    assert bands["1-10"]["ape_m"] == pytest.approx(5.0) and bands["1-10"]["position_recall"]["5"] == 50.0
+    assert bands["10-"]["ape_m"] == pytest.approx(0.0)
+    with pytest.raises(ValueError, match="3 keys for 4 samples"):
+        stratified(m, np.zeros(3), (0.0, math.inf))

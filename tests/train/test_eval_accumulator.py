@@ -72,3 +72,19 @@ def test_the_coarse_row_is_shown_only_when_it_differs_from_the_final_estimate():
     rounded = {**metrics, "ape_m": metrics["ape_m"] + 1e-6}  # the same estimate, read back in float32
     assert "coarse stage alone" not in report_text({**rep, "coarse": rounded})
     assert "coarse stage alone" in report_text({**rep, "coarse": {**metrics, "ape_m": 99.0}})
+
+
+def test_report_splits_the_final_estimate_by_the_true_bevs_building_cover():
+    from holo.train.evaluate import report_text
+
+    out, batch = batch_and_output(torch.zeros(2, 3))  # the estimate is the prior: 5 m and 6 m off
+    batch["bev_target"][1, 1, :2, :2] = 1.0  # sample 1: 4 of 16 pixels building (25 %), sample 0: none
+    acc = EvalAccumulator()
+    acc.update(out, batch)
+    bands = acc.report()["by_building_pct"]
+    assert list(bands) == ["0-1", "1-10", "10-30", "30-"]
+    assert bands["0-1"]["n"] == 1 and bands["0-1"]["ape_m"] == pytest.approx(5.0)
+    assert bands["10-30"]["n"] == 1 and bands["10-30"]["ape_m"] == pytest.approx(6.0)
+    assert bands["1-10"]["n"] == bands["30-"]["n"] == 0
+    text = report_text(acc.report())
+    assert "building cover of the true BEV" in text and "10-30 % (n 1)" in text

@@ -6,6 +6,8 @@ wrapped, so 179 deg vs -179 deg is a 2 deg error.
 
 from __future__ import annotations
 
+import itertools
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -15,6 +17,9 @@ from holo.geometry.angles import angle_diff
 
 THRESHOLDS_M: tuple[float, ...] = (1.0, 2.0, 5.0, 10.0)
 THRESHOLDS_DEG: tuple[float, ...] = (1.0, 2.0, 5.0, 10.0)
+#: Bands (percent of the BEV's pixels) of the true BEV's building cover, by which ``holo eval`` splits
+#: its final estimate: with no building in view nothing places the car along a straight road.
+BUILDING_BANDS_PCT: tuple[float, ...] = (0.0, 1.0, 10.0, 30.0, math.inf)
 
 
 @dataclass(frozen=True)
@@ -110,6 +115,27 @@ class LocalizationMetrics:
             "lateral_m": mean(lat),
             "longitudinal_m": mean(lon),
         }
+
+
+def band_names(edges: tuple[float, ...]) -> list[str]:
+    """Labels of the bands between consecutive edges, e.g. ``"1-10"``, ``"30-"`` for an open last band."""
+    label = [("" if math.isinf(x) else f"{x:g}") for x in edges]
+    return [f"{a}-{b}" for a, b in itertools.pairwise(label)]
+
+
+def stratified(metrics: LocalizationMetrics, key: np.ndarray, edges: tuple[float, ...]) -> dict[str, dict]:
+    """``metrics.compute()`` of the samples whose ``key`` (one value per sample) falls in each band
+    [a, b) of ``edges``, by ``band_names``; a band without samples has ``n`` 0 and NaN errors."""
+    key = np.asarray(key, dtype=np.float64)
+    if len(key) != metrics.n:
+        raise ValueError(f"stratified: {len(key)} keys for {metrics.n} samples")
+    names = ("position_m", "orientation_deg", "lateral_m", "longitudinal_m")
+    out = {}
+    for name, (a, b) in zip(band_names(edges), itertools.pairwise(edges), strict=True):
+        inside = (key >= a) & (key < b)
+        band = LocalizationMetrics(**{k: [metrics.values(k)[inside]] for k in names})
+        out[name] = band.compute()
+    return out
 
 
 def format_table(rows: dict[str, dict], title: str | None = None) -> str:

@@ -9,6 +9,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from holo.metrics.localization import band_names
+
 
 @dataclass
 class IoUAccumulator:
@@ -68,8 +70,7 @@ class RangeIoU:
 
     def names(self) -> list[str]:
         """Band labels in metres, e.g. ``"10-20"``, ``"30-"`` for the open last band."""
-        label = [("" if math.isinf(x) else f"{x:g}") for x in self.edges]
-        return [f"{a}-{b}" for a, b in itertools.pairwise(label)]
+        return band_names(self.edges)
 
     def _band_masks(self, h: int, w: int, device: torch.device) -> list[torch.Tensor]:
         key = (h, w, str(device))

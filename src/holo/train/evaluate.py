@@ -256,7 +256,17 @@ def report_text(report: dict, name: str = "HOLO") -> str:
             for band, v in report["bev_iou_by_range_m"].items()
         )
         lines.append(f"BEV IoU by range, road / building: {bands}")
+    if "by_building_pct" in report:
+        lines += ["", f"Final estimate by the building cover of the true BEV ({_BUILDING_NOTE})"]
+        lines.append(
+            format_table({f"{band} % (n {r['n']})": r for band, r in report["by_building_pct"].items()})
+        )
     return "\n".join(lines)
+
+
+_BUILDING_NOTE = (
+    "percent of its pixels; with none in view a straight road leaves the car's place along it open"
+)
 
 
 def _finite_or_null(x):

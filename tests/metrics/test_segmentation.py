@@ -3,7 +3,7 @@ import math
 import pytest
 import torch
 
-from holo.metrics import IoUAccumulator, RangeIoU
+from holo.metrics import IoUAccumulator, RangeIoU, along_heading_change
 
 
 def test_iou_counts_only_the_pixels_it_is_told_to():
@@ -41,3 +41,15 @@ def test_range_iou_sorts_pixels_by_their_distance_from_the_grid_centre():
     # Every pixel falls in exactly one band.
     total = sum(int(b.union[0]) for b in acc.bands)
     assert total == n * n
+
+
+def test_along_heading_change_counts_the_pixels_a_shift_along_the_rows_changes():
+    bev = torch.zeros(3, 2, 20, 20)
+    bev[0, 1, :, 2:5] = 1.0  # a wall along the heading (the rows)
+    bev[1, 1, 8:12, :] = 1.0  # a building across the road, 4 rows deep
+    bev[2, 0, 8:12, :5] = 1.0  # a side road, a quarter of the width
+    change = along_heading_change(bev, mpp=0.5, shift_m=2.5)  # 5 rows
+    # Rows r of the 15 overlapping ones differ where exactly one of r and r - 5 is in 8-11: 8 rows.
+    assert change.tolist() == pytest.approx([0.0, 100 * 8 / 15, 100 * 8 / 15 / 4])
+    with pytest.raises(ValueError, match="not within the BEV's 20 rows"):
+        along_heading_change(bev, mpp=0.25)  # 5 m is 20 rows

@@ -74,17 +74,23 @@ def test_the_coarse_row_is_shown_only_when_it_differs_from_the_final_estimate():
     assert "coarse stage alone" in report_text({**rep, "coarse": {**metrics, "ape_m": 99.0}})
 
 
-def test_report_splits_the_final_estimate_by_the_true_bevs_building_cover():
+def test_report_splits_the_final_estimate_by_how_much_the_true_bev_changes_along_the_heading():
     from holo.train.evaluate import report_text
 
     out, batch = batch_and_output(torch.zeros(2, 3))  # the estimate is the prior: 5 m and 6 m off
-    batch["bev_target"][1, 1, :2, :2] = 1.0  # sample 1: 4 of 16 pixels building (25 %), sample 0: none
-    acc = EvalAccumulator()
-    acc.update(out, batch)
-    bands = acc.report()["by_building_pct"]
-    assert list(bands) == ["0-1", "1-10", "10-30", "30-"]
+    batch["bev_target"] = torch.zeros(2, 2, 20, 20)
+    batch["bev_target"][0, 1, :, 2:5] = 1.0  # a wall along the heading: the same after any shift
+    batch["bev_target"][1, 1, 8:12, :] = 1.0  # a building across it
+    out["bev_logits"] = torch.zeros(2, 2, 20, 20)
+    out["map_logits"] = batch["map_target"] = torch.zeros(2, 2, 20, 20)
+    plain, acc = EvalAccumulator(), EvalAccumulator(bev_mpp=1.0)
+    for a in (plain, acc):
+        a.update(out, batch)
+    assert "by_along_heading_change_pct" not in plain.report()
+    bands = acc.report()["by_along_heading_change_pct"]
+    assert list(bands) == ["0-1", "1-2", "2-5", "5-10", "10-"]
     assert bands["0-1"]["n"] == 1 and bands["0-1"]["ape_m"] == pytest.approx(5.0)
-    assert bands["10-30"]["n"] == 1 and bands["10-30"]["ape_m"] == pytest.approx(6.0)
-    assert bands["1-10"]["n"] == bands["30-"]["n"] == 0
+    # Shifted 5 m, 8 of the 15 overlapping rows differ (53 %).
+    assert bands["10-"]["n"] == 1 and bands["10-"]["ape_m"] == pytest.approx(6.0)
     text = report_text(acc.report())
-    assert "building cover of the true BEV" in text and "10-30 % (n 1)" in text
+    assert "5 m shift along the heading" in text and "10- % (n 1)" in text

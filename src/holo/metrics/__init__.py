@@ -2,7 +2,7 @@
 
 from holo.metrics.compare import paired_difference, scene_bootstrap
 from holo.metrics.localization import (
-    BUILDING_BANDS_PCT,
+    CHANGE_BANDS_PCT,
     THRESHOLDS_DEG,
     THRESHOLDS_M,
     LocalizationMetrics,
@@ -14,10 +14,17 @@ from holo.metrics.localization import (
     recall,
     stratified,
 )
-from holo.metrics.segmentation import RANGE_BANDS_M, IoUAccumulator, RangeIoU
+from holo.metrics.segmentation import (
+    ALONG_HEADING_SHIFT_M,
+    RANGE_BANDS_M,
+    IoUAccumulator,
+    RangeIoU,
+    along_heading_change,
+)
 
 __all__ = [
-    "BUILDING_BANDS_PCT",
+    "ALONG_HEADING_SHIFT_M",
+    "CHANGE_BANDS_PCT",
     "RANGE_BANDS_M",
     "THRESHOLDS_DEG",
     "THRESHOLDS_M",
@@ -25,6 +32,7 @@ __all__ = [
     "LocalizationMetrics",
     "PoseErrors",
     "RangeIoU",
+    "along_heading_change",
     "band_names",
     "format_table",
     "markdown_table",

@@ -17,9 +17,9 @@ from holo.geometry.angles import angle_diff
 
 THRESHOLDS_M: tuple[float, ...] = (1.0, 2.0, 5.0, 10.0)
 THRESHOLDS_DEG: tuple[float, ...] = (1.0, 2.0, 5.0, 10.0)
-#: Bands (percent of the BEV's pixels) of the true BEV's building cover, by which ``holo eval`` splits
-#: its final estimate: with no building in view nothing places the car along a straight road.
-BUILDING_BANDS_PCT: tuple[float, ...] = (0.0, 1.0, 10.0, 30.0, math.inf)
+#: Bands of ``along_heading_change`` (percent of the true BEV's pixels) by which ``holo eval`` splits its
+#: final estimate: near 0 nothing in one keyframe places the car along its road.
+CHANGE_BANDS_PCT: tuple[float, ...] = (0.0, 1.0, 2.0, 5.0, 10.0, math.inf)
 
 
 @dataclass(frozen=True)

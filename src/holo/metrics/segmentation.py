@@ -88,3 +88,22 @@ class RangeIoU:
     def compute(self) -> dict[str, dict[str, float]]:
         """{band: {class: IoU in percent}}."""
         return {name: acc.compute() for name, acc in zip(self.names(), self.bands, strict=True)}
+
+
+#: Shift along the heading by which ``along_heading_change`` compares a BEV with itself.
+ALONG_HEADING_SHIFT_M = 5.0
+
+
+def along_heading_change(
+    masks: torch.Tensor, mpp: float, shift_m: float = ALONG_HEADING_SHIFT_M
+) -> torch.Tensor:
+    """[B] percent of the pixels of heading-up BEV masks [B, C, H, W] whose classes change when the BEV
+    is shifted ``shift_m`` along the heading (its rows), over the overlap: what a single keyframe holds
+    to place the car along its road. A straight road in the open, or between unbroken walls, gives ~0."""
+    s = round(shift_m / mpp)
+    if not 0 < s < masks.shape[-2]:
+        raise ValueError(
+            f"a shift of {shift_m} m at {mpp} m/px is not within the BEV's {masks.shape[-2]} rows"
+        )
+    b = masks > 0.5
+    return 100.0 * (b[..., s:, :] != b[..., :-s, :]).any(1).flatten(1).float().mean(1)

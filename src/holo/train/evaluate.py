@@ -18,7 +18,7 @@ from holo.errors import InputError
 from holo.files import atomic_path
 from holo.inference import load_model, resolve_device, world_poses
 from holo.inference.sequence import SequenceFusion, calibration, search_volume
-from holo.metrics import format_table
+from holo.metrics import ALONG_HEADING_SHIFT_M, format_table
 from holo.train.module import EvalAccumulator, HoloModule
 
 
@@ -256,16 +256,16 @@ def report_text(report: dict, name: str = "HOLO") -> str:
             for band, v in report["bev_iou_by_range_m"].items()
         )
         lines.append(f"BEV IoU by range, road / building: {bands}")
-    if "by_building_pct" in report:
-        lines += ["", f"Final estimate by the building cover of the true BEV ({_BUILDING_NOTE})"]
-        lines.append(
-            format_table({f"{band} % (n {r['n']})": r for band, r in report["by_building_pct"].items()})
-        )
+    if "by_along_heading_change_pct" in report:
+        lines += ["", _CHANGE_TITLE]
+        bands = report["by_along_heading_change_pct"].items()
+        lines.append(format_table({f"{band} % (n {r['n']})": r for band, r in bands}))
     return "\n".join(lines)
 
 
-_BUILDING_NOTE = (
-    "percent of its pixels; with none in view a straight road leaves the car's place along it open"
+_CHANGE_TITLE = (
+    f"Final estimate by the share of the true BEV that changes under a {ALONG_HEADING_SHIFT_M:g} m shift "
+    "along the heading (near 0: nothing in one keyframe places the car along its road)"
 )
 
 

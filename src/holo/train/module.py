@@ -12,7 +12,14 @@ from omegaconf import DictConfig, OmegaConf
 from holo.config import from_container
 from holo.errors import HoloError, InputError
 from holo.inference import confidence_from_iterates, world_poses
-from holo.metrics import BUILDING_BANDS_PCT, IoUAccumulator, LocalizationMetrics, RangeIoU, stratified
+from holo.metrics import (
+    CHANGE_BANDS_PCT,
+    IoUAccumulator,
+    LocalizationMetrics,
+    RangeIoU,
+    along_heading_change,
+    stratified,
+)
 from holo.models import build_loss, build_model
 from holo.models.pose_volume import batch_prior_yaw
 
@@ -45,7 +52,8 @@ class EvalAccumulator:
     """Per-iteration localization metrics and segmentation IoU over an evaluation."""
 
     def __init__(self, bev_mpp: float | None = None) -> None:
-        """``bev_mpp`` (the BEV grid's metres per pixel) adds the BEV IoU in bands of range."""
+        """``bev_mpp`` (the BEV grid's metres per pixel) adds the BEV IoU in bands of range and the final
+        estimate split by how much each true BEV changes along the heading (``along_heading_change``)."""
         self.per_iteration: list[LocalizationMetrics] = []
         self.bev_iou = IoUAccumulator(BEV_CLASSES)
         self.bev_iou_by_range = RangeIoU(BEV_CLASSES, bev_mpp) if bev_mpp else None
@@ -54,7 +62,8 @@ class EvalAccumulator:
         self.prior = LocalizationMetrics()  # the priors themselves: what localization has to beat
         self.coarse = LocalizationMetrics()  # coarse-to-fine: the exhaustive stage alone
         self.single_frame = LocalizationMetrics()  # sequential localization: each keyframe alone
-        self.building_pct: list[np.ndarray] = []  # per sample: the BEV target's building cover (%)
+        self.bev_mpp = bev_mpp
+        self.change_pct: list[np.ndarray] = []  # per sample: along_heading_change of the BEV target
 
     def update(self, out: dict, batch: dict) -> None:
         if not self.per_iteration:
@@ -68,8 +77,9 @@ class EvalAccumulator:
         for acc, pose in zip(self.per_iteration, world, strict=True):
             acc.update(pose, batch["pose_gt"])
         self.confidence.append(confidence_from_iterates(torch.stack(world, 1).cpu().numpy()))
-        building = batch["bev_target"][:, BEV_CLASSES.index("building")].float()
-        self.building_pct.append(100.0 * building.flatten(1).mean(1).double().cpu().numpy())
+        if self.bev_mpp:
+            change = along_heading_change(batch["bev_target"], self.bev_mpp)
+            self.change_pct.append(change.double().cpu().numpy())
         bev_prob = torch.sigmoid(out["bev_logits"].float())
         self.bev_iou.update(bev_prob, batch["bev_target"])
         if self.bev_iou_by_range is not None:
@@ -95,9 +105,9 @@ class EvalAccumulator:
         m.prior = self.prior.sync()
         m.coarse = self.coarse.sync()
         gathered: list = [None] * torch.distributed.get_world_size()
-        torch.distributed.all_gather_object(gathered, (self.confidence, self.building_pct))
+        torch.distributed.all_gather_object(gathered, (self.confidence, self.change_pct))
         m.confidence = [c for conf, _ in gathered for c in conf]
-        m.building_pct = [b for _, pct in gathered for b in pct]
+        m.change_pct = [c for _, change in gathered for c in change]
         pairs = [(self.bev_iou, m.bev_iou), (self.map_iou, m.map_iou)]
         if self.bev_iou_by_range is not None:
             pairs += zip(self.bev_iou_by_range.bands, m.bev_iou_by_range.bands, strict=True)
@@ -125,9 +135,9 @@ class EvalAccumulator:
         }
         if self.bev_iou_by_range is not None:
             final["bev_iou_by_range_m"] = self.bev_iou_by_range.compute()
-        if per_it:
-            final["by_building_pct"] = stratified(
-                self.per_iteration[-1], np.concatenate(self.building_pct), BUILDING_BANDS_PCT
+        if per_it and self.change_pct:
+            final["by_along_heading_change_pct"] = stratified(
+                self.per_iteration[-1], np.concatenate(self.change_pct), CHANGE_BANDS_PCT
             )
         return final
 

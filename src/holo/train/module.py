@@ -13,6 +13,7 @@ from holo.config import from_container
 from holo.errors import HoloError, InputError
 from holo.inference import confidence_from_iterates, world_poses
 from holo.metrics import (
+    ALONG_HEADING_SHIFT_M,
     CHANGE_BANDS_PCT,
     IoUAccumulator,
     LocalizationMetrics,
@@ -77,7 +78,7 @@ class EvalAccumulator:
         for acc, pose in zip(self.per_iteration, world, strict=True):
             acc.update(pose, batch["pose_gt"])
         self.confidence.append(confidence_from_iterates(torch.stack(world, 1).cpu().numpy()))
-        if self.bev_mpp:
+        if self.bev_mpp and round(ALONG_HEADING_SHIFT_M / self.bev_mpp) < batch["bev_target"].shape[-2]:
             change = along_heading_change(batch["bev_target"], self.bev_mpp)
             self.change_pct.append(change.double().cpu().numpy())
         bev_prob = torch.sigmoid(out["bev_logits"].float())

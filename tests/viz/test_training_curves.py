@@ -152,3 +152,24 @@ def test_report_pairs_a_bev_stage_with_an_evaluation_that_has_no_training_log(tm
     assert not (out / "bev_convergence.png").exists()
     with pytest.raises(InputError, match=r"--curves: \['shipped'\] logged no training pose errors"):
         benchmark_report({"BEV": bev, "shipped": shipped}, out, curves=["shipped"])
+
+
+def test_report_tables_and_draws_errors_by_the_true_bevs_change_along_the_heading(tmp_path):
+    ev = eval_json(3.0)  # 12 samples, errors 3.0 / 3.1 / 3.2 m
+    ev["samples"]["position_m"][:4] = [0.5, 1.5, 4.0, 0.2]
+    ev["samples"]["along_heading_change_pct"] = [0.5, 0.2, 0.9, 30.0] + [3.0] * 8
+    (tmp_path / "seen").mkdir()
+    (tmp_path / "seen" / "eval.json").write_text(json.dumps(ev))
+    (tmp_path / "plain").mkdir()
+    (tmp_path / "plain" / "eval.json").write_text(json.dumps(eval_json(2.0)))
+    out = tmp_path / "out"
+    text = benchmark_report({"seen": tmp_path / "seen", "plain": tmp_path / "plain"}, out).read_text()
+    # 0-1 %: errors 0.5, 1.5, 4.0 m; 2-5 %: the eight 3.x m; 10- %: 0.2 m; plain has no such field.
+    assert (
+        "| seen | 66.7 / 100.0 / 2.00 (n 3) | - | 0.0 / 100.0 / 3.11 (n 8) | - | 100.0 / 100.0 / 0.20 (n 1) |"
+        in text
+    )
+    assert "| plain |" not in text.split("R@2m / R@5m (%) / APE (m) by the share")[1]
+    assert (out / "observability.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    benchmark_report({"plain": tmp_path / "plain"}, out)
+    assert not (out / "observability.png").exists()

@@ -6,6 +6,7 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 from torch.utils.data import DataLoader
@@ -189,6 +190,8 @@ def evaluate(
             "position_m": final.values("position_m").tolist(),
             "orientation_deg": final.values("orientation_deg").tolist(),
         }
+        if acc.change_pct:
+            report["samples"]["along_heading_change_pct"] = np.concatenate(acc.change_pct).tolist()
     if sequence is not None:
         report["single_frame"] = acc.single_frame.compute()
         report["sequence"] = {

@@ -3,12 +3,23 @@ comparisons and the convergence figure."""
 
 from __future__ import annotations
 
+import itertools
 import json
 from pathlib import Path
 
+import numpy as np
+
 from holo.errors import InputError
 from holo.files import atomic_path
-from holo.metrics import markdown_table, paired_difference, scene_bootstrap
+from holo.metrics import (
+    CHANGE_BANDS_PCT,
+    LocalizationMetrics,
+    band_names,
+    markdown_table,
+    paired_difference,
+    scene_bootstrap,
+)
+from holo.viz.localization import observability_figure
 from holo.viz.training import (
     bev_figure,
     convergence_figure,
@@ -19,8 +30,11 @@ from holo.viz.training import (
 
 #: File a run's evaluation is read from (``holo eval ... --json RUN_DIR/eval.json``).
 EVAL_FILE = "eval.json"
-#: Figures ``benchmark_report`` writes beside results.md: pose-error curves, BEV-stage curves.
-FIGURES = ("convergence.png", "bev_convergence.png")
+#: Figures ``benchmark_report`` writes beside results.md: pose-error curves, BEV-stage curves, errors
+#: against how much the true BEV changes along the heading.
+FIGURES = ("convergence.png", "bev_convergence.png", "observability.png")
+#: Per-sample field of ``holo eval``'s samples that the observability table and figure read.
+CHANGE_FIELD = "along_heading_change_pct"
 
 
 def _read_eval(run_dir: Path) -> dict:
@@ -101,6 +115,34 @@ def _summary_lines(evals: dict[str, dict], logs: dict[str, dict]) -> list[str]:
     return lines
 
 
+def observability_lines(evals: dict[str, dict]) -> list[str]:
+    """Markdown rows of R@2m / R@5m / APE per band of the true BEV's change along the heading (the runs
+    whose samples carry it; none: no lines)."""
+    runs = {k: r["samples"] for k, r in evals.items() if CHANGE_FIELD in r.get("samples", {})}
+    if not runs:
+        return []
+    names = band_names(CHANGE_BANDS_PCT)
+    lines = [
+        "R@2m / R@5m (%) / APE (m) by the share of the true BEV that changes under a 5 m shift along the "
+        "heading (near 0: one keyframe cannot place the car along its road):",
+        "",
+        "| Method | " + " | ".join(f"{b} %" for b in names) + " |",
+        "|---|" + "---:|" * len(names),
+    ]
+    for label, smp in runs.items():
+        change, cells = np.asarray(smp[CHANGE_FIELD]), []
+        pos, ori = np.asarray(smp["position_m"]), np.asarray(smp["orientation_deg"])
+        for a, b in itertools.pairwise(CHANGE_BANDS_PCT):
+            inside = (change >= a) & (change < b)
+            r = LocalizationMetrics(position_m=[pos[inside]], orientation_deg=[ori[inside]]).compute()
+            recall = r["position_recall"]
+            cells.append(
+                f"{recall['2']:.1f} / {recall['5']:.1f} / {r['ape_m']:.2f} (n {r['n']})" if r["n"] else "-"
+            )
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def benchmark_report(
     runs: dict[str, str | Path],
     out_dir: str | Path,
@@ -145,6 +187,9 @@ def benchmark_report(
             "Paired over the same samples and priors; a difference whose interval contains 0 is within "
             "the noise of this validation set."
         )
+    observable = observability_lines(evals)
+    if observable:
+        lines += ["", *observable]
     out_dir.mkdir(parents=True, exist_ok=True)
     drawn = {k: logs[k] for k in (curves or runs) if has_pose_errors(logs[k])}
     bev_stages = {k: (c, 0) for k, c in logs.items() if "train/bce_bev" in c and not has_pose_errors(c)}
@@ -153,6 +198,11 @@ def benchmark_report(
             draw(these, out_dir / name)
         else:  # a figure of earlier runs left there would pass for these runs'
             (out_dir / name).unlink(missing_ok=True)
+    samples = {k: r["samples"] for k, r in evals.items() if CHANGE_FIELD in r.get("samples", {})}
+    if samples:
+        observability_figure(samples, out_dir / FIGURES[2], CHANGE_FIELD)
+    else:
+        (out_dir / FIGURES[2]).unlink(missing_ok=True)
     md = out_dir / "results.md"
     with atomic_path(md) as tmp:
         tmp.write_text("\n".join(lines) + "\n")

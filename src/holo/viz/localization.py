@@ -76,3 +76,27 @@ def localization_figure(
     if title:
         fig.suptitle(title, fontsize=11)
     return save_figure(fig, path)
+
+
+def observability_figure(samples: dict[str, dict], path: str | Path, field: str) -> Path:
+    """Each run's per-sample position error against ``field`` of its samples (how much the true BEV
+    changes along the heading, percent), with the running R@2m: where one keyframe holds nothing to
+    place the car along its road, every map matcher's error spreads along it."""
+    fig, (scatter, recall) = plt.subplots(1, 2, figsize=(12, 4.5))
+    for label, smp in samples.items():
+        change, err = np.asarray(smp[field], dtype=float), np.asarray(smp["position_m"], dtype=float)
+        scatter.scatter(change, np.maximum(err, 1e-2), s=6, alpha=0.5, label=label)
+        order = np.argsort(change)
+        within = (err[order] < 2.0).astype(float)
+        # R@2m over the samples at least this structured, read from the top: what a threshold keeps.
+        kept = np.cumsum(within[::-1])[::-1] / np.arange(len(order), 0, -1)
+        recall.plot(change[order], 100 * kept, label=label)
+    scatter.set(xscale="symlog", yscale="log", xlabel="true BEV changed by a 5 m shift along the heading (%)")
+    scatter.set(ylabel="position error (m)", title="each sample")
+    scatter.axhline(2.0, color="grey", lw=0.8, ls="--")
+    recall.set(xscale="symlog", xlabel="keeping the samples that change at least this much (%)")
+    recall.set(ylabel="R@2m of those kept (%)", ylim=(0, 100), title="recall above a threshold")
+    for ax in (scatter, recall):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    return save_figure(fig, path)

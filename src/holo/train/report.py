@@ -200,7 +200,7 @@ def benchmark_report(
             (out_dir / name).unlink(missing_ok=True)
     samples = {k: r["samples"] for k, r in evals.items() if CHANGE_FIELD in r.get("samples", {})}
     if samples:
-        observability_figure(samples, out_dir / FIGURES[2], CHANGE_FIELD)
+        observability_figure(samples, out_dir / FIGURES[2], CHANGE_FIELD, CHANGE_BANDS_PCT)
     else:
         (out_dir / FIGURES[2]).unlink(missing_ok=True)
     md = out_dir / "results.md"

@@ -44,6 +44,7 @@ def test_localizer_matches_the_evaluation_pipeline(setup):
     assert res.pose.shape == (1, 3) and np.isfinite(res.pose).all()
     assert res.per_iteration.shape == (1, 6, 3) and res.homography.shape == (1, 3, 3)
     assert 0 < res.confidence[0] <= 1
+    assert res.position_std_m is None  # HOLO's iterations pick no candidate of a pose volume
     with torch.inference_mode():
         batch = collate([sample])
         out = loc.model(batch)
@@ -137,6 +138,7 @@ def test_sequence_localizer_matches_the_sequence_evaluation(synth_root, tmp_path
         prior, gt = ds[i]["pose_prior"].numpy(), np.asarray(ds.frames[i].ego_pose)
         res = seq.localize(ds.frames[i].scene, imgs, k, r, t, prior, gt, sd)
         assert res.pose.shape == (1, 3) and 0 < res.confidence[0] <= 1
+        assert res.position_std_m.shape == (1, 2) and (res.position_std_m >= 0).all()
         if i == 0:  # no past yet: the keyframe's own search
             np.testing.assert_allclose(res.pose, loc.localize(imgs, k, r, t, prior, sd).pose, atol=1e-6)
         errors.append(np.hypot(*(res.pose[0, :2] - gt[:2])))

@@ -19,7 +19,7 @@ from holo.data.maps import prior_tile
 from holo.errors import InputError
 from holo.geometry import SE2
 from holo.inference import confidence_from_iterates, load_model, resolve_device
-from holo.inference.sequence import SequenceFusion, calibration, search_volume
+from holo.inference.sequence import SequenceFusion, calibration, search_volume, with_spread
 from holo.osm import OSMMap, read_osm, resolve_origin
 from holo.osm.raster import CityRaster
 
@@ -33,6 +33,9 @@ class LocalizationResult:
     homography: np.ndarray  # [B, 3, 3] final BEV px -> map-tile px homography
     pose_tile: np.ndarray  # [B, 3] final estimate in the prior's tile frame (forward, left, yaw)
     confidence: np.ndarray  # [B] in (0, 1]: 1 / (1 + last-iteration step in m + in deg)
+    # [B, 2] standard deviation (m) of the position along and across the estimated heading under the
+    # search's posterior; None where the estimate is not picked from a pose volume (HOLO's iterations)
+    position_std_m: np.ndarray | None = None
 
 
 class Localizer:
@@ -169,10 +172,11 @@ class Localizer:
             )
         batch = {key: v.to(self.device) for key, v in default_collate(samples).items()}
         with torch.inference_mode():
-            out = self.model(batch)
+            out = with_spread(self.model, self.model(batch), self.cfg.sequence.temperature)
         return out, priors
 
     def _result(self, out: dict, priors: np.ndarray) -> LocalizationResult:
+        spread = out.get("position_std_m")
         prior_t = SE2(torch.as_tensor(priors, dtype=torch.float64))
         per_it = torch.stack(
             [prior_t.compose(SE2(p.double().cpu())).data for p in out["pose_tile"]], 1
@@ -183,6 +187,7 @@ class Localizer:
             homography=out["homography"][-1].double().cpu().numpy(),
             pose_tile=out["pose_tile"][-1].double().cpu().numpy(),
             confidence=confidence_from_iterates(per_it),
+            position_std_m=None if spread is None else spread.double().cpu().numpy(),
         )
 
 
@@ -273,10 +278,10 @@ class SequenceLocalizer:
     ) -> list[tuple[Hashable, LocalizationResult]]:
         if not ready:
             return []
-        keys, pose, margin = self.fusion.estimates(ready)
+        keys, pose, margin, spread = self.fusion.estimates(ready)
         results = []
         for i, key in enumerate(keys):
-            fused = self.fusion.outputs(pose[i : i + 1], margin[i : i + 1])
+            fused = self.fusion.outputs(pose[i : i + 1], margin[i : i + 1], spread[i : i + 1])
             result = self.localizer._result(fused, self._priors.pop(key))
             result.confidence = fused["confidence"].double().cpu().numpy()
             results.append((key, result))

@@ -114,3 +114,26 @@ def test_batch_prior_yaw_and_bad_support():
     assert batch_prior_yaw({"pose_prior": prior}).tolist() == [0.5, -2.0]
     with pytest.raises(InputError, match="support must be one of box, disk, got 'square'"):
         _volume("square")
+
+
+@pytest.mark.parametrize(
+    ("yaw", "along_is_forward"), [(0.0, True), (math.pi / 2, False), (-math.pi / 2, False)]
+)
+def test_position_spread_of_a_posterior_uniform_along_a_line(yaw, along_is_forward):
+    """Eleven equally likely cells 1 m apart on the forward axis, at several yaws: a standard deviation
+    of sqrt((11² - 1) / 12) m along that axis and none across it, read along the given heading."""
+    vol = _volume("disk")
+    r = vol.shift_px
+    score = torch.full((1, *vol.volume_shape), float("-inf"))
+    score[0, :3, r - 5 : r + 6, r] = 4.0  # three yaws, one column: the yaws are marginalised
+    std = vol.position_spread(score, torch.tensor([yaw]))[0]
+    line = math.sqrt((11**2 - 1) / 12) * MAP.mpp
+    want = torch.tensor([line, 0.0] if along_is_forward else [0.0, line])
+    torch.testing.assert_close(std, want, atol=1e-4, rtol=1e-4)
+    # A single cell is certain; a temperature that flattens two cells 10 m apart spreads them 5 m.
+    one = torch.full_like(score, float("-inf"))
+    one[0, 0, r, r] = 0.0
+    assert vol.position_spread(one, torch.zeros(1)).abs().max() < 1e-6
+    two = one.clone()
+    two[0, 0, r + 10, r] = 0.0
+    torch.testing.assert_close(vol.position_spread(two, torch.zeros(1))[0], torch.tensor([5.0, 0.0]))

@@ -94,3 +94,22 @@ def test_report_splits_the_final_estimate_by_how_much_the_true_bev_changes_along
     assert bands["10-"]["n"] == 1 and bands["10-"]["ape_m"] == pytest.approx(6.0)
     text = report_text(acc.report())
     assert "5 m shift along the heading" in text and "10- % (n 1)" in text
+
+
+def test_report_says_how_the_posterior_spread_matches_the_errors():
+    from holo.train.evaluate import report_text
+
+    out, batch = batch_and_output(torch.zeros(2, 3))  # the estimate is the prior
+    # Sample 0 is (3, 4) m off at a true yaw of 0.5 rad, sample 1 (0, -6) m at -1 rad.
+    acc = EvalAccumulator()
+    acc.update({**out, "position_std_m": torch.tensor([[10.0, 0.1], [0.1, 10.0]])}, batch)
+    # Along: 4.55 m within 2 x 10, 5.05 m not within 2 x 0.1; across: 2.07 m not, 3.24 m within.
+    u = acc.report()["uncertainty"]
+    assert u["along"]["within_2_std_pct"] == u["across"]["within_2_std_pct"] == 50.0
+    assert u["along"]["median_std_m"] == pytest.approx(5.05)
+    assert "posterior spread (along / across the heading): median std 5.05 / 5.05 m" in report_text(
+        acc.report()
+    )
+    plain = EvalAccumulator()
+    plain.update(out, batch)
+    assert "uncertainty" not in plain.report()

@@ -42,14 +42,22 @@ SEARCH_CALIBRATION = (100.0, -60.0)
 LEARNED_CALIBRATION = (1.0, -20.0)
 
 
-def search_volume(model: torch.nn.Module) -> PoseVolume:
+def estimate_volume(model: Any) -> PoseVolume | None:
     """The exhaustive search whose candidates a model's estimate is picked from (``pose_volume`` in its
     output): a ``model.name: template`` model itself, HOLO's coarse stage without refinement, or the
-    learned matcher's (``model.name: orienternet``) pose volume."""
+    learned matcher's (``model.name: orienternet``) pose volume; None for any other model."""
     if isinstance(model, OrienterNet):
         return model.volume
     volume = model if isinstance(model, PoseVolume) else getattr(model, "coarse", None)
     if not isinstance(volume, PoseVolume) or getattr(model, "coarse_iterations", 0) != 0:
+        return None
+    return volume
+
+
+def search_volume(model: torch.nn.Module) -> PoseVolume:
+    """``estimate_volume``, refusing a model whose estimate is not picked from a pose volume."""
+    volume = estimate_volume(model)
+    if volume is None:
         raise InputError(
             "sequence.frames or sequence.future > 0 needs a model whose estimate is an exhaustive search (model.name="
             "template or orienternet, or model.coarse.enabled with model.coarse.refine_iterations=0)"
@@ -64,6 +72,18 @@ def calibration(
     (``SEARCH_CALIBRATION``, or ``LEARNED_CALIBRATION`` for the learned matcher)."""
     t, f = LEARNED_CALIBRATION if isinstance(model, OrienterNet) else SEARCH_CALIBRATION
     return float(t if temperature is None else temperature), float(f if floor is None else floor)
+
+
+def with_spread(model: Any, out: dict, temperature: float | None = None) -> dict:
+    """A model's outputs with ``position_std_m`` [B, 2] (along, across its heading) where its estimate is
+    picked from a pose volume: the spread of that volume's posterior at the fusion's temperature
+    (``calibration``: the one given, or the model's)."""
+    volume = estimate_volume(model)
+    if volume is None or "pose_volume" not in out or "position_std_m" in out:
+        return out
+    temperature, _ = calibration(model, temperature)
+    spread = volume.position_spread(out["pose_volume"] / temperature, out["pose_tile"][-1][:, 2])
+    return {**out, "position_std_m": spread}
 
 
 @dataclass(frozen=True)
@@ -204,16 +224,19 @@ class SequenceFusion:
 
     def estimates(
         self, ready: list[tuple[Hashable, torch.Tensor]]
-    ) -> tuple[list[Hashable], torch.Tensor, torch.Tensor]:
+    ) -> tuple[list[Hashable], torch.Tensor, torch.Tensor, torch.Tensor]:
         """``push`` / ``flush``'s fused log-posteriors, refined together (``PoseVolume.refine``) -> their
-        keys, relative poses [B, 3] (forward m, left m, yaw rad in the prior's tile) and margins [B]."""
+        keys, relative poses [B, 3] (forward m, left m, yaw rad in the prior's tile), margins [B] and
+        the fused posteriors' spread along and across the heading [B, 2] (``PoseVolume.position_spread``)."""
         if not ready:
             raise InputError("sequence: no fused keyframe to estimate (push returned none yet)")
-        pose, _, margin = self.volume.refine(torch.stack([fused for _, fused in ready]))
-        return [key for key, _ in ready], pose, margin
+        fused = torch.stack([f for _, f in ready])
+        pose, _, margin = self.volume.refine(fused)
+        return [key for key, _ in ready], pose, margin, self.volume.position_spread(fused, pose[:, 2])
 
-    def outputs(self, pose: torch.Tensor, margin: torch.Tensor) -> dict[str, Any]:
-        """Fused estimates [B, 3] and their margins [B] (``estimates``') as a model's final-estimate outputs:
-        pose states (docs/model.md) and ``confidence`` (monotone in the margin)."""
+    def outputs(self, pose: torch.Tensor, margin: torch.Tensor, spread: torch.Tensor) -> dict[str, Any]:
+        """Fused estimates [B, 3], their margins [B] and spreads [B, 2] (``estimates``') as a model's
+        final-estimate outputs: pose states (docs/model.md), ``confidence`` (monotone in the margin) and
+        ``position_std_m``."""
         states = stack_states([pose_state(pose, self.volume.bev_grid, self.volume.map_grid)])
-        return {**states, "confidence": margin_confidence(margin)}
+        return {**states, "confidence": margin_confidence(margin), "position_std_m": spread}

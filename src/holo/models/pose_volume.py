@@ -230,6 +230,26 @@ class PoseVolume(nn.Module):
         margin = torch.where(torch.isfinite(second), best - second, torch.full_like(best, float("inf")))
         return pose, best, margin
 
+    def position_spread(self, log_post: torch.Tensor, yaw: torch.Tensor) -> torch.Tensor:
+        """Standard deviations (m) [B, 2] of the position along and across the heading ``yaw`` [B]
+        (radians in the tile) under the posterior ∝ exp(``log_post``) over the candidates [B, n_yaw,
+        2r+1, 2r+1] (-inf outside the support), its yaws marginalised: how far along its road, and
+        across it, an estimate is uncertain."""
+        _, _, ns, _ = log_post.shape
+        p = torch.softmax(log_post.double().flatten(1), 1).view_as(log_post).sum(1)  # [B, ns, ns]
+        sv = torch.arange(ns, device=log_post.device, dtype=torch.float64) - self.shift_px
+        u, v = torch.broadcast_tensors(
+            self.map_grid.width / 2.0 + sv[None, :], self.map_grid.height / 2.0 + sv[:, None]
+        )
+        xy = self.map_grid.pixel_to_metric(torch.stack([u, v], -1).reshape(-1, 2)).view(ns, ns, 2)
+        d = xy[None] - torch.einsum("bij,ijc->bc", p, xy)[:, None, None]
+        cov = torch.einsum("bij,bijc,bijd->bcd", p, d, d)
+        c, s = torch.cos(yaw.double()), torch.sin(yaw.double())
+        axes = torch.stack(
+            [torch.stack([c, s], -1), torch.stack([-s, c], -1)], 1
+        )  # [B, 2 (along, across), 2]
+        return torch.einsum("bkc,bcd,bkd->bk", axes, cov, axes).clamp(min=0).sqrt().float()
+
     def cell_of(self, pose_tile: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Nearest candidate of relative poses [B, 3] -> (flat index [B] into the volume, inside [B]:
         False where the pose lies outside the searched yaws or shifts)."""

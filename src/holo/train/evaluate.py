@@ -18,7 +18,7 @@ from holo.data.odometry import simulated_odometry
 from holo.errors import InputError
 from holo.files import atomic_path
 from holo.inference import load_model, resolve_device, world_poses
-from holo.inference.sequence import SequenceFusion, calibration, search_volume
+from holo.inference.sequence import SequenceFusion, calibration, search_volume, with_spread
 from holo.metrics import ALONG_HEADING_SHIFT_M, format_table
 from holo.train.module import EvalAccumulator, HoloModule
 
@@ -122,10 +122,10 @@ class Sequence:
     def _complete(self, ready: list) -> tuple[dict, dict] | None:
         if not ready:
             return None
-        tokens, pose, margin = self.fusion.estimates(ready)
+        tokens, pose, margin, spread = self.fusion.estimates(ready)
         outs, batches = zip(*(self._waiting.pop(token) for token in tokens), strict=True)
         out = _cat(list(outs))
-        fused = self.fusion.outputs(pose.to(out["pose_tile"][-1]), margin)
+        fused = self.fusion.outputs(pose.to(out["pose_tile"][-1]), margin, spread)
         return {**out, **fused}, _cat(list(batches))
 
 
@@ -176,7 +176,10 @@ def evaluate(
                 continue
             batch = {k: v.to(device) if isinstance(v, torch.Tensor) else v for k, v in batch.items()}
             out = module(batch)
-            update((out, batch) if sequence is None else sequence.push(out, batch, acc))
+            if sequence is None:
+                update((with_spread(module.model, out, cfg.sequence.temperature), batch))
+            else:
+                update(sequence.push(out, batch, acc))
         if sequence is not None:
             update(sequence.flush())
     report = acc.report()
@@ -192,6 +195,8 @@ def evaluate(
         }
         if acc.change_pct:
             report["samples"]["along_heading_change_pct"] = np.concatenate(acc.change_pct).tolist()
+        if acc.position_std:
+            report["samples"]["position_std_m"] = np.concatenate(acc.position_std).tolist()
     if sequence is not None:
         report["single_frame"] = acc.single_frame.compute()
         report["sequence"] = {
@@ -259,6 +264,14 @@ def report_text(report: dict, name: str = "HOLO") -> str:
             for band, v in report["bev_iou_by_range_m"].items()
         )
         lines.append(f"BEV IoU by range, road / building: {bands}")
+    if "uncertainty" in report:
+        u = report["uncertainty"]
+        lines.append(
+            "posterior spread (along / across the heading): median std "
+            f"{u['along']['median_std_m']:.2f} / {u['across']['median_std_m']:.2f} m, errors within 2 std "
+            f"{u['along']['within_2_std_pct']:.1f} / {u['across']['within_2_std_pct']:.1f} %, Spearman with "
+            f"the error {u['along']['spearman']:.2f} / {u['across']['spearman']:.2f}"
+        )
     if "by_along_heading_change_pct" in report:
         lines += ["", _CHANGE_TITLE]
         bands = report["by_along_heading_change_pct"].items()

@@ -65,6 +65,7 @@ class EvalAccumulator:
         self.single_frame = LocalizationMetrics()  # sequential localization: each keyframe alone
         self.bev_mpp = bev_mpp
         self.change_pct: list[np.ndarray] = []  # per sample: along_heading_change of the BEV target
+        self.position_std: list[np.ndarray] = []  # per sample: [2] posterior std along / across (m)
 
     def update(self, out: dict, batch: dict) -> None:
         if not self.per_iteration:
@@ -81,6 +82,8 @@ class EvalAccumulator:
         if self.bev_mpp and round(ALONG_HEADING_SHIFT_M / self.bev_mpp) < batch["bev_target"].shape[-2]:
             change = along_heading_change(batch["bev_target"], self.bev_mpp)
             self.change_pct.append(change.double().cpu().numpy())
+        if "position_std_m" in out:
+            self.position_std.append(out["position_std_m"].double().cpu().numpy())
         bev_prob = torch.sigmoid(out["bev_logits"].float())
         self.bev_iou.update(bev_prob, batch["bev_target"])
         if self.bev_iou_by_range is not None:
@@ -97,6 +100,25 @@ class EvalAccumulator:
             return float("nan")
         return float(spearmanr(conf, err).statistic)
 
+    def _uncertainty(self) -> dict:
+        """How the posterior's spread (``position_std_m``) matches the final errors along and across the
+        heading: the median spread, the share of errors within two standard deviations (95 % for a
+        Gaussian posterior that is calibrated) and the Spearman rank correlation of spread and error."""
+        from scipy.stats import spearmanr
+
+        std, final = np.concatenate(self.position_std), self.per_iteration[-1]
+        out: dict = {}
+        for k, (axis, err) in enumerate((("along", "longitudinal_m"), ("across", "lateral_m"))):
+            e, s = final.values(err), std[:, k]
+            ok = np.isfinite(s)
+            rho = spearmanr(s[ok], e[ok]).statistic if ok.sum() >= 3 else float("nan")
+            out[axis] = {
+                "median_std_m": float(np.median(s[ok])) if ok.any() else float("nan"),
+                "within_2_std_pct": 100.0 * float((e[ok] < 2 * s[ok]).mean()) if ok.any() else float("nan"),
+                "spearman": float(rho),
+            }
+        return out
+
     def merged(self) -> EvalAccumulator:
         """Samples and counts of all processes (torch.distributed), or this one alone."""
         if not (torch.distributed.is_available() and torch.distributed.is_initialized()):
@@ -106,9 +128,10 @@ class EvalAccumulator:
         m.prior = self.prior.sync()
         m.coarse = self.coarse.sync()
         gathered: list = [None] * torch.distributed.get_world_size()
-        torch.distributed.all_gather_object(gathered, (self.confidence, self.change_pct))
-        m.confidence = [c for conf, _ in gathered for c in conf]
-        m.change_pct = [c for _, change in gathered for c in change]
+        torch.distributed.all_gather_object(gathered, (self.confidence, self.change_pct, self.position_std))
+        m.confidence = [c for conf, _, _ in gathered for c in conf]
+        m.change_pct = [c for _, change, _ in gathered for c in change]
+        m.position_std = [s for _, _, std in gathered for s in std]
         pairs = [(self.bev_iou, m.bev_iou), (self.map_iou, m.map_iou)]
         if self.bev_iou_by_range is not None:
             pairs += zip(self.bev_iou_by_range.bands, m.bev_iou_by_range.bands, strict=True)
@@ -136,6 +159,8 @@ class EvalAccumulator:
         }
         if self.bev_iou_by_range is not None:
             final["bev_iou_by_range_m"] = self.bev_iou_by_range.compute()
+        if per_it and self.position_std:
+            final["uncertainty"] = self._uncertainty()
         if per_it and self.change_pct:
             final["by_along_heading_change_pct"] = stratified(
                 self.per_iteration[-1], np.concatenate(self.change_pct), CHANGE_BANDS_PCT

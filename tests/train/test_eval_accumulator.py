@@ -113,3 +113,10 @@ def test_report_says_how_the_posterior_spread_matches_the_errors():
     plain = EvalAccumulator()
     plain.update(out, batch)
     assert "uncertainty" not in plain.report()
+
+
+def test_a_bev_shorter_than_the_shift_has_no_along_heading_split():
+    short = EvalAccumulator(bev_mpp=1.0)  # 4 rows of 1 m: a 5 m shift leaves nothing to compare
+    short.update(*batch_and_output(torch.zeros(2, 3)))
+    rep = short.report()
+    assert "by_along_heading_change_pct" not in rep and "bev_iou_by_range_m" in rep

@@ -125,11 +125,14 @@ def band_names(edges: tuple[float, ...]) -> list[str]:
 
 def stratified(metrics: LocalizationMetrics, key: np.ndarray, edges: tuple[float, ...]) -> dict[str, dict]:
     """``metrics.compute()`` of the samples whose ``key`` (one value per sample) falls in each band
-    [a, b) of ``edges``, by ``band_names``; a band without samples has ``n`` 0 and NaN errors."""
+    [a, b) of ``edges``, by ``band_names``; a band without samples has ``n`` 0 and NaN errors. Errors
+    ``metrics`` does not hold (e.g. lateral ones read back from a report's samples) stay empty."""
     key = np.asarray(key, dtype=np.float64)
     if len(key) != metrics.n:
         raise ValueError(f"stratified: {len(key)} keys for {metrics.n} samples")
-    names = ("position_m", "orientation_deg", "lateral_m", "longitudinal_m")
+    names = [
+        k for k in ("position_m", "orientation_deg", "lateral_m", "longitudinal_m") if getattr(metrics, k)
+    ]
     out = {}
     for name, (a, b) in zip(band_names(edges), itertools.pairwise(edges), strict=True):
         inside = (key >= a) & (key < b)

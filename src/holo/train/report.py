@@ -3,7 +3,6 @@ comparisons and the convergence figure."""
 
 from __future__ import annotations
 
-import itertools
 import json
 from pathlib import Path
 
@@ -18,6 +17,7 @@ from holo.metrics import (
     markdown_table,
     paired_difference,
     scene_bootstrap,
+    stratified,
 )
 from holo.viz.localization import observability_figure
 from holo.viz.training import (
@@ -115,11 +115,24 @@ def _summary_lines(evals: dict[str, dict], logs: dict[str, dict]) -> list[str]:
     return lines
 
 
-def observability_lines(evals: dict[str, dict]) -> list[str]:
-    """Markdown rows of R@2m / R@5m / APE per band of the true BEV's change along the heading (the runs
-    whose samples carry it; none: no lines)."""
-    runs = {k: r["samples"] for k, r in evals.items() if CHANGE_FIELD in r.get("samples", {})}
-    if not runs:
+def observability_bands(evals: dict[str, dict]) -> dict[str, dict[str, dict]]:
+    """Each run's final errors per band of the true BEV's change along the heading (``stratified`` over
+    ``CHANGE_BANDS_PCT``), for the runs whose samples carry it."""
+    bands = {}
+    for label, r in evals.items():
+        smp = r.get("samples", {})
+        if CHANGE_FIELD in smp:
+            errors = LocalizationMetrics(
+                position_m=[np.asarray(smp["position_m"])],
+                orientation_deg=[np.asarray(smp["orientation_deg"])],
+            )
+            bands[label] = stratified(errors, np.asarray(smp[CHANGE_FIELD]), CHANGE_BANDS_PCT)
+    return bands
+
+
+def observability_lines(bands: dict[str, dict[str, dict]]) -> list[str]:
+    """Markdown rows of R@2m / R@5m / APE per band (``observability_bands``; none: no lines)."""
+    if not bands:
         return []
     names = band_names(CHANGE_BANDS_PCT)
     lines = [
@@ -129,16 +142,13 @@ def observability_lines(evals: dict[str, dict]) -> list[str]:
         "| Method | " + " | ".join(f"{b} %" for b in names) + " |",
         "|---|" + "---:|" * len(names),
     ]
-    for label, smp in runs.items():
-        change, cells = np.asarray(smp[CHANGE_FIELD]), []
-        pos, ori = np.asarray(smp["position_m"]), np.asarray(smp["orientation_deg"])
-        for a, b in itertools.pairwise(CHANGE_BANDS_PCT):
-            inside = (change >= a) & (change < b)
-            r = LocalizationMetrics(position_m=[pos[inside]], orientation_deg=[ori[inside]]).compute()
-            recall = r["position_recall"]
-            cells.append(
-                f"{recall['2']:.1f} / {recall['5']:.1f} / {r['ape_m']:.2f} (n {r['n']})" if r["n"] else "-"
-            )
+    for label, per_band in bands.items():
+        cells = [
+            f"{r['position_recall']['2']:.1f} / {r['position_recall']['5']:.1f} / {r['ape_m']:.2f} (n {r['n']})"
+            if r["n"]
+            else "-"
+            for r in per_band.values()
+        ]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return lines
 
@@ -187,9 +197,9 @@ def benchmark_report(
             "Paired over the same samples and priors; a difference whose interval contains 0 is within "
             "the noise of this validation set."
         )
-    observable = observability_lines(evals)
-    if observable:
-        lines += ["", *observable]
+    bands = observability_bands(evals)
+    if bands:
+        lines += ["", *observability_lines(bands)]
     out_dir.mkdir(parents=True, exist_ok=True)
     drawn = {k: logs[k] for k in (curves or runs) if has_pose_errors(logs[k])}
     bev_stages = {k: (c, 0) for k, c in logs.items() if "train/bce_bev" in c and not has_pose_errors(c)}
@@ -198,9 +208,9 @@ def benchmark_report(
             draw(these, out_dir / name)
         else:  # a figure of earlier runs left there would pass for these runs'
             (out_dir / name).unlink(missing_ok=True)
-    samples = {k: r["samples"] for k, r in evals.items() if CHANGE_FIELD in r.get("samples", {})}
-    if samples:
-        observability_figure(samples, out_dir / FIGURES[2], CHANGE_FIELD, CHANGE_BANDS_PCT)
+    if bands:
+        samples = {k: evals[k]["samples"] for k in bands}
+        observability_figure(samples, bands, out_dir / FIGURES[2], CHANGE_FIELD)
     else:
         (out_dir / FIGURES[2]).unlink(missing_ok=True)
     md = out_dir / "results.md"

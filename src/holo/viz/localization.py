@@ -11,7 +11,6 @@ import numpy as np
 import torch
 
 from holo.geometry import GridSpec
-from holo.metrics import band_names
 from holo.viz.common import denormalize, layers_rgb, pose_arrow, save_figure
 
 
@@ -80,28 +79,25 @@ def localization_figure(
 
 
 def observability_figure(
-    samples: dict[str, dict], path: str | Path, field: str, edges: tuple[float, ...]
+    samples: dict[str, dict], bands: dict[str, dict[str, dict]], path: str | Path, field: str
 ) -> Path:
     """Each run's per-sample position error against ``field`` of its samples (how much the true BEV
-    changes along the heading, percent), and its R@2m in each band [a, b) of ``edges``: where one
-    keyframe holds nothing to place the car along its road, every map matcher's error spreads along it."""
+    changes along the heading, percent), and its R@2m in each band of that change (``bands``: the
+    metrics per band of each run, ``holo.metrics.stratified``): where one keyframe holds nothing to
+    place the car along its road, every map matcher's error spreads along it."""
     fig, (scatter, bars) = plt.subplots(1, 2, figsize=(13, 4.5))
-    names = band_names(edges)
     width = 0.8 / max(len(samples), 1)
     for k, (label, smp) in enumerate(samples.items()):
         change, err = np.asarray(smp[field], dtype=float), np.asarray(smp["position_m"], dtype=float)
         scatter.scatter(change, np.maximum(err, 1e-2), s=6, alpha=0.5, label=label)
-        band = np.digitize(change, edges[1:-1])  # edges [a, b): index of each sample's band
-        recall = [
-            100 * (err[band == b] < 2.0).mean() if (band == b).any() else 0.0 for b in range(len(names))
-        ]
-        bars.bar(np.arange(len(names)) + (k - (len(samples) - 1) / 2) * width, recall, width, label=label)
+        recall = [r["position_recall"]["2"] for r in bands[label].values()]
+        bars.bar(np.arange(len(recall)) + (k - (len(samples) - 1) / 2) * width, recall, width, label=label)
     # Runs of one split share their samples; the counts are the last run's.
-    counts = np.bincount(np.digitize(change, edges[1:-1]), minlength=len(names))
+    ticks = [f"{name} %\n(n {r['n']})" for name, r in bands[label].items()]
     scatter.set(xscale="symlog", yscale="log", ylabel="position error (m)", title="each sample")
     scatter.set(xlabel="true BEV changed by a 5 m shift along the heading (%)")
     scatter.axhline(2.0, color="grey", lw=0.8, ls="--")
-    bars.set_xticks(range(len(names)), [f"{n} %\n(n {c})" for n, c in zip(names, counts, strict=True)])
+    bars.set_xticks(range(len(ticks)), ticks)
     bars.set(ylabel="R@2m (%)", ylim=(0, 100), title="R@2m by band of that change")
     for ax in (scatter, bars):
         ax.grid(alpha=0.3)

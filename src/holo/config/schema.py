@@ -123,6 +123,16 @@ class MapEncoderSection:
 
 
 @dataclass
+class SearchReadoutSection:
+    """``model.estimator.readout: search``: the pose candidates scored from the correlation lookup."""
+
+    yaw_span_deg: float = 30.0  # yaw offsets searched at the first iteration: +-span
+    yaw_steps: int = 9  # odd: the current yaw is a candidate
+    decay: float = 0.5  # each iteration's window (translation steps and yaw span) this times the last
+    min_scale: float = 0.0625  # and never below this fraction of the first
+
+
+@dataclass
 class EstimatorSection:
     """HOLO's homography-guided estimator: correlation, lookup and the iterated head."""
 
@@ -137,6 +147,8 @@ class EstimatorSection:
     yaw_scale_rad: float = "${holo.deg2rad:${data.noise_deg}}"  # type: ignore[assignment]
     encoder_norm: str = "instance"  # the correlation encoder's norm (one encoder for BEV and map)
     detach_lookup: bool = True  # lookup coordinates carry no gradient between iterations
+    readout: str = "regression"  # regression (the paper's 4-corner CNN) | search (holo's local search)
+    search: SearchReadoutSection = field(default_factory=SearchReadoutSection)
 
 
 @dataclass
@@ -248,6 +260,8 @@ class LossSection:
         default_factory=lambda: ["bev", "map"]
     )  # BCE terms (the paper's ablation drops map, then both)
     lambda_corner: float = 0.0  # holo's addition: IHN's corner loss in map pixels (0: the paper's loss)
+    # readout=search: the NLL of the candidates next to the true pose, per iteration (gamma-weighted)
+    lambda_readout: float = 100.0
     lambda_nll: float = 100.0  # orienternet: the pose volume's negative log-likelihood
     # train.stage=search: the camera BEV trained through the exhaustive search (holo's addition)
     lambda_search: float = 30.0  # weight of the search posterior's NLL of the true pose

@@ -14,24 +14,43 @@ import math
 import torch
 from torch import nn
 
-from holo.config.schema import DataSection, EstimatorSection
+from holo.config.schema import DataSection, EstimatorSection, SearchReadoutSection
 from holo.geometry import GridSpec, apply_homography
 from holo.models.correlation import SiameseEncoder, correlation_pyramid, lookup
-from holo.models.homography_head import HomographyHead, PoseState, float32_region, pose_state, prior_state
+from holo.models.homography_head import (
+    HomographyHead,
+    PoseState,
+    float32_region,
+    pose_state,
+    prior_state,
+    state_from_corners,
+)
+from holo.models.local_search import LocalSearchReadout, SearchStep
 from holo.models.pose_head import PoseHead
+
+#: How the looked-up correlation becomes the next estimate: the paper's CNN regression of the corner
+#: displacement, or holo's scored local search over pose offsets (``holo.models.local_search``).
+READOUTS = ("regression", "search")
 
 #: Correlation features are computed at 1/4 of the BEV and map grids (paper, Sec. 3.4).
 FEATURE_STRIDE = 4
 
 
-def stack_states(states: list[PoseState]) -> dict[str, list[torch.Tensor]]:
-    """Per-iteration estimates -> the model's output lists."""
-    return {
+def stack_states(
+    states: list[PoseState], steps: list[SearchStep] | None = None
+) -> dict[str, list[torch.Tensor]]:
+    """Per-iteration estimates (and a local search's scored candidates) -> the model's output lists."""
+    out = {
         "pose_tile": [s.pose for s in states],
         "homography": [s.h for s in states],
         "corners": [s.corners for s in states],
         "valid": [s.valid for s in states],
     }
+    if steps:
+        out["search_logits"] = [s.logits for s in steps]
+        out["search_poses"] = [s.poses for s in steps]
+        out["search_spacing"] = [s.spacing for s in steps]
+    return out
 
 
 class CorrelationEstimator(nn.Module):
@@ -53,6 +72,8 @@ class CorrelationEstimator(nn.Module):
         yaw_scale_rad: float = math.radians(DataSection.noise_deg),
         encoder_norm: str = EstimatorSection.encoder_norm,
         detach_lookup: bool = EstimatorSection.detach_lookup,
+        readout: str = EstimatorSection.readout,
+        search: SearchReadoutSection | None = None,
     ) -> None:
         super().__init__()
         if iterations < 1:
@@ -66,7 +87,30 @@ class CorrelationEstimator(nn.Module):
         self.detach_lookup = detach_lookup
         in_ch = levels * (2 * radius + 1) ** 2 + 2
         hw = (self.bev_feat.height, self.bev_feat.width)
-        if head == "homography":
+        if readout not in READOUTS:
+            raise ValueError(f"model.estimator.readout must be one of {list(READOUTS)}, got {readout!r}")
+        if readout == "search" and head != "homography":
+            raise ValueError(
+                "model.estimator.readout 'search' updates the corners: it needs head 'homography'"
+            )
+        self.readout = readout
+        if readout == "search":
+            sc = search or SearchReadoutSection()
+            self.search = LocalSearchReadout(
+                bev,
+                map_grid,
+                self.bev_feat,
+                self.map_feat,
+                corr_dim,
+                radius,
+                levels,
+                iterations,
+                float(sc.yaw_span_deg),
+                int(sc.yaw_steps),
+                float(sc.decay),
+                float(sc.min_scale),
+            )
+        elif head == "homography":
             unit = map_grid.width / self.map_feat.width
             self.head: nn.Module = HomographyHead(in_ch, decoder_width, hw, bev, map_grid, unit)
         elif head == "pose":
@@ -105,6 +149,8 @@ class CorrelationEstimator(nn.Module):
         n = self.iterations if iterations is None else iterations
         if n == 0:
             return stack_states([state])
+        if self.readout == "search":
+            return self._search(f_bev, pyramid, state, n)
         for _ in range(n):
             with float32_region(phi_bev):
                 x = self.project(state.h.detach() if self.detach_lookup else state.h)
@@ -112,3 +158,15 @@ class CorrelationEstimator(nn.Module):
             state = self.head(feats, state)
             states.append(state)
         return stack_states(states)
+
+    def _search(self, f_bev: torch.Tensor, pyramid: list[torch.Tensor], state: PoseState, n: int) -> dict:
+        """The local-search readout's iterations; from a coarse estimate, the last ``n`` of the schedule."""
+        states, steps = [], []
+        with float32_region(f_bev):
+            weights = self.search.cell_weights(f_bev.float())
+            for i in range(self.iterations - n, self.iterations):
+                corners, step = self.search(pyramid, weights, state.pose.detach(), i)
+                state = state_from_corners(corners, state, self.bev, self.map_grid)
+                states.append(state)
+                steps.append(step)
+        return stack_states(states, steps)

@@ -117,6 +117,8 @@ def build_model(cfg: DictConfig) -> nn.Module:
                 levels=int(est.levels),
                 encoder_norm=est.encoder_norm,
                 detach_lookup=est.detach_lookup,
+                readout=est.readout,
+                search=est.search,
                 **head_kwargs,
             )
         else:

@@ -117,10 +117,17 @@ class HomographyHead(nn.Module):
         out = self.decoder(feats)
         with float32_region(feats):
             delta = out.float().flatten(2).transpose(1, 2) * self.unit_px  # [B, 4, 2]
-            corners = state.corners + delta
-            src = self.bev.corners_px(device=feats.device).expand_as(corners)
-            h, valid = dlt(src, corners)
-            h = torch.where(valid[:, None, None], h, state.h)
-            corners = torch.where(valid[:, None, None], corners, state.corners)
-            pose = homography_to_relative_pose(h, self.bev, self.map_grid).data
-        return PoseState(h, corners, pose, valid)
+            return state_from_corners(state.corners + delta, state, self.bev, self.map_grid)
+
+
+def state_from_corners(
+    corners: torch.Tensor, state: PoseState, bev: GridSpec, map_grid: GridSpec
+) -> PoseState:
+    """The estimate whose BEV corners land on ``corners`` [B, 4, 2] (map-tile pixels): DLT -> H -> pose.
+    Where the DLT is degenerate the previous ``state`` is kept and ``valid`` is False."""
+    src = bev.corners_px(device=corners.device).expand_as(corners)
+    h, valid = dlt(src, corners)
+    h = torch.where(valid[:, None, None], h, state.h)
+    corners = torch.where(valid[:, None, None], corners, state.corners)
+    pose = homography_to_relative_pose(h, bev, map_grid).data
+    return PoseState(h, corners, pose, valid)

@@ -14,6 +14,12 @@ The corner term is holo's addition (IHN's gamma-weighted 4-corner loss, not in t
 without it the predicted BEV footprint shrinks over the iterations, so later lookups sample the
 correlation in the wrong places. ``c_k`` are the true BEV corners in map-tile pixels (``corners_gt``).
 
+For the local-search readout (``model.estimator.readout: search``) each iteration adds λ_readout
+times the cross-entropy of its candidates' softmax against a target that puts a Gaussian on the true
+pose, one candidate spacing wide (``readout_nll``): the pose terms pass only through the winning mode,
+this one tells the search which mode to pick. An iteration whose candidates do not reach the truth
+(beyond three spacings of every one) adds nothing for that sample.
+
 For an exhaustive matcher (``model.name: orienternet``) the pose term is instead λ_nll times the
 negative log-likelihood of the true pose's cell in its pose volume (``out['nll']``), as in OrienterNet;
 λ_nll = 100 (holo's choice, unmeasured) puts it on the scale of the weighted BCE terms.
@@ -51,6 +57,7 @@ class HoloLoss(nn.Module):
         semantic_terms: tuple[str, ...] = SEMANTIC_TERMS,
         lambda_corner: float = LossSection.lambda_corner,
         lambda_nll: float = LossSection.lambda_nll,
+        lambda_readout: float = LossSection.lambda_readout,
         lambda_search: float = LossSection.lambda_search,
         search_temperature: float = LossSection.search_temperature,
     ) -> None:
@@ -78,6 +85,9 @@ class HoloLoss(nn.Module):
         if not lambda_nll > 0:
             raise ValueError(f"loss.lambda_nll must be > 0, got {lambda_nll}")
         self.lambda_nll = lambda_nll
+        if not lambda_readout >= 0:
+            raise ValueError(f"loss.lambda_readout must be >= 0, got {lambda_readout}")
+        self.lambda_readout = lambda_readout
         if not (lambda_search > 0 and search_temperature > 0):
             raise ValueError(
                 "loss.lambda_search and loss.search_temperature must be > 0, got "
@@ -117,6 +127,12 @@ class HoloLoss(nn.Module):
                 corner_err = (out["corners"][i].float() - batch["corners_gt"].float()).norm(dim=-1).mean()
                 step = step + self.lambda_corner * corner_err
                 terms[f"corner_err_px/{i}"] = corner_err
+            if "search_logits" in out and self.lambda_readout > 0:
+                nll = readout_nll(
+                    out["search_logits"][i], out["search_poses"][i], out["search_spacing"][i], gt
+                )
+                step = step + self.lambda_readout * nll
+                terms[f"readout_nll/{i}"] = nll
             pose_loss = pose_loss + w * step
             terms[f"pos_err_m/{i}"] = err_xy.mean()
             terms[f"yaw_err_deg/{i}"] = err_yaw_deg.mean()
@@ -129,6 +145,25 @@ class HoloLoss(nn.Module):
         total = total + pose_loss
         terms["total"] = total
         return total, {k: v.detach() for k, v in terms.items()}
+
+
+def readout_nll(
+    logits: torch.Tensor, poses: torch.Tensor, spacing: torch.Tensor, gt: torch.Tensor
+) -> torch.Tensor:
+    """Cross-entropy of candidates' logits [B, K] against a Gaussian on the true pose gt [B, 3]: each
+    candidate pose [B, K, 3] (tile frame) weighs exp(-d^2 / 2) with d its distance to the truth in
+    units of its own spacing [B?, K, 2] (metres, radians). Samples whose every candidate lies beyond
+    three spacings of the truth are left out (0 when none is left)."""
+    sp = spacing.expand(poses.shape[0], -1, -1).float()
+    d_xy = (poses[..., :2].float() - gt[:, None, :2]).norm(dim=-1) / sp[..., 0]
+    d_yaw = angle_diff(poses[..., 2].float(), gt[:, None, 2]) / sp[..., 1]
+    d2 = d_xy.square() + d_yaw.square()
+    reached = d2.amin(1) <= 9.0
+    if not reached.any():
+        return logits.new_zeros(()).float()
+    q = torch.softmax(-0.5 * d2[reached], 1)
+    logp = torch.log_softmax(logits[reached].float(), 1)
+    return -(q * logp).sum(1).mean()
 
 
 def build_loss(cfg: DictConfig) -> HoloLoss:
@@ -145,6 +180,7 @@ def build_loss(cfg: DictConfig) -> HoloLoss:
             semantic_terms=tuple(c.semantic_terms),
             lambda_corner=c.lambda_corner,
             lambda_nll=c.lambda_nll,
+            lambda_readout=float(c.lambda_readout),
             lambda_search=float(c.lambda_search),
             search_temperature=float(c.search_temperature),
         )

@@ -179,3 +179,28 @@ def test_sequence_localizer_matches_the_sequence_evaluation(synth_root, tmp_path
         setup_loc = Localizer.from_checkpoint(tmp_path / "search.ckpt")
         setup_loc.model.coarse = None
         setup_loc.sequence()
+
+
+def test_a_searching_model_reports_the_searchs_confidence(synth_root, tmp_path):
+    """The search as the final stage (no HOLO iteration after it): the API's confidence is the search
+    margin's, as holo eval reads it, and finite (iterates alone would give NaN for one estimate)."""
+    from omegaconf import OmegaConf
+
+    from holo.models.template import margin_confidence
+    from holo_testing import save_checkpoint, synth_config
+
+    cfg = synth_config(synth_root)
+    OmegaConf.update(cfg, "model.coarse.enabled", True)
+    OmegaConf.update(cfg, "model.coarse.refine_iterations", 0)
+    loc = Localizer.from_checkpoint(save_checkpoint(cfg, tmp_path / "search.ckpt"))
+    ds = build_dataset(cfg, "val", train=False)
+    sample = ds[0]
+    imgs, k, r, t = _inputs(ds, 0)
+    lm = ds.adapter.location_maps(ds.frames[0].location, with_hd=False)
+    sd = read_osm(lm.osm_path, resolve_origin(lm.origin, lm.offset_m), progress=False)
+    res = loc.localize(imgs, k, r, t, sample["pose_prior"].numpy(), sd)
+    with torch.inference_mode():
+        out = loc.model(collate([sample]))
+    assert res.per_iteration.shape == (1, 1, 3)
+    assert np.isfinite(res.confidence).all() and 0 <= res.confidence[0] <= 1
+    np.testing.assert_allclose(res.confidence, margin_confidence(out["coarse_margin"]).numpy(), rtol=1e-5)

@@ -32,7 +32,7 @@ class LocalizationResult:
     per_iteration: np.ndarray  # [B, I, 3] estimate after each iteration
     homography: np.ndarray  # [B, 3, 3] final BEV px -> map-tile px homography
     pose_tile: np.ndarray  # [B, 3] final estimate in the prior's tile frame (forward, left, yaw)
-    confidence: np.ndarray  # [B] in (0, 1]: 1 / (1 + last-iteration step in m + in deg)
+    confidence: np.ndarray  # [B] in [0, 1]: the search's margin, else 1 / (1 + last step in m + in deg)
     # [B, 2] standard deviation (m) of the position along and across the estimated heading under the
     # search's posterior; None where the estimate is not picked from a pose volume (HOLO's iterations)
     position_std_m: np.ndarray | None = None
@@ -186,7 +186,12 @@ class Localizer:
             per_iteration=per_it,
             homography=out["homography"][-1].double().cpu().numpy(),
             pose_tile=out["pose_tile"][-1].double().cpu().numpy(),
-            confidence=confidence_from_iterates(per_it),
+            # A model's own confidence (the search's margin) where it has one, as ``holo eval`` reads it.
+            confidence=(
+                out["confidence"].double().cpu().numpy()
+                if "confidence" in out
+                else confidence_from_iterates(per_it)
+            ),
             position_std_m=None if spread is None else spread.double().cpu().numpy(),
         )
 

@@ -68,10 +68,10 @@ def test_the_coarse_row_is_shown_only_when_it_differs_from_the_final_estimate():
     acc.update(*batch_and_output(torch.zeros(2, 3)))
     rep = acc.report()
     metrics = {k: rep[k] for k in ("position_recall", "orientation_recall", "ape_m", "aoe_deg", "n")}
-    assert "coarse stage alone" not in report_text({**rep, "coarse": metrics})  # the search is final
+    assert "exhaustive search alone" not in report_text({**rep, "coarse": metrics})  # the search is final
     rounded = {**metrics, "ape_m": metrics["ape_m"] + 1e-6}  # the same estimate, read back in float32
-    assert "coarse stage alone" not in report_text({**rep, "coarse": rounded})
-    assert "coarse stage alone" in report_text({**rep, "coarse": {**metrics, "ape_m": 99.0}})
+    assert "exhaustive search alone" not in report_text({**rep, "coarse": rounded})
+    assert "exhaustive search alone" in report_text({**rep, "coarse": {**metrics, "ape_m": 99.0}})
 
 
 def test_report_splits_the_final_estimate_by_how_much_the_true_bev_changes_along_the_heading():

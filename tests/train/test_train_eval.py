@@ -71,7 +71,8 @@ def test_eval_cli_json_schema_and_determinism(trained, tmp_path, capsys):
         == 0
     )
     text = capsys.readouterr().out
-    assert "R@1m" in text and "Per iteration" in text and "IoU" in text and "prior (no localization)" in text
+    assert "R@1m" in text and "Per stage" in text and "IoU" in text and "prior (no localization)" in text
+    assert "HOLO iteration 6" in text and "oracle BEV + 6 HOLO iterations (regression readout)" in text
     rep = json.loads(out.read_text())
     assert isinstance(rep["n"], int) and rep["n"] > 0
     for key in ("position_recall", "orientation_recall"):

@@ -119,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
         f"[3/4] localizing the samples of {root} (priors ±{cfg.data.noise_m:g} m, ±{cfg.data.noise_deg:g}°)"
     )
     report = evaluate(cfg, ckpt, split="all", limit=args.limit)
-    print(report_text(report, name="HOLO (shipped)"))
+    print(report_text(report, name=f"shipped model ({report['model']})"))
     write_json(report, out / "metrics.json")
     print(f"[4/4] figures -> {out}")
     from holo.cli.main import main as holo_main

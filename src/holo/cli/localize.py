@@ -41,7 +41,7 @@ def _localize(args: argparse.Namespace) -> int:
     est = world_poses(batch["pose_prior"], out["pose_tile"][-1])[0]
     gt, prior = batch["pose_gt"][0], batch["pose_prior"][0]
     fmt = lambda p: f"x {p[0]:.2f} m, y {p[1]:.2f} m, yaw {math.degrees(p[2]):.2f}°"  # noqa: E731
-    print(f"sample {index} ({ds.frames[index].token}, {ds.frames[index].location})")
+    print(f"sample {index} ({ds.frames[index].token}, {ds.frames[index].location}): {model.describe()}")
     print(f"  prior     {fmt(prior.tolist())}")
     print(f"  estimate  {fmt(est.tolist())}")
     print(f"  truth     {fmt(gt.tolist())}")
@@ -55,9 +55,9 @@ def _localize(args: argparse.Namespace) -> int:
         bev, map_grid = grids(cfg)
         e = pose_errors(est[None], gt[None])
         title = f"{ds.frames[index].token}: error {e.position_m[0]:.2f} m, {e.orientation_deg[0]:.2f}°"
-        path = localization_figure(
-            sample, out, bev, map_grid, [c.name for c in ds.frames[index].cameras], args.out, title
-        )
+        names = [c.name for c in ds.frames[index].cameras]
+        iterations = any(s.startswith("HOLO iteration") for s in model.stage_names())
+        path = localization_figure(sample, out, bev, map_grid, names, args.out, title, iterations)
         print(f"  figure: {path}")
     return 0
 

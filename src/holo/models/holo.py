@@ -51,6 +51,23 @@ class HOLO(nn.Module):
     def check_batch(self, batch: dict[str, torch.Tensor]) -> None:
         check_inputs(batch, self.bev, self.bev_grid, self.map_grid)
 
+    def stage_names(self) -> list[str]:
+        """What produced each entry of ``pose_tile`` in eval mode, in order."""
+        if self.coarse is not None and self.coarse_iterations == 0:
+            return ["exhaustive search"]
+        n = self.estimator.iterations if self.coarse_iterations is None else self.coarse_iterations
+        return [f"HOLO iteration {i + 1}" for i in range(n)]
+
+    def describe(self) -> str:
+        """The stages that run, in words (e.g. 'camera BEV + exhaustive search + 2 HOLO iterations')."""
+        parts = [f"{self.bev.mode} BEV"]
+        if self.coarse is not None:
+            parts.append("exhaustive search")
+        n = 0 if self.coarse is not None and self.coarse_iterations == 0 else len(self.stage_names())
+        if n:
+            parts.append(f"{n} HOLO iteration{'s' if n > 1 else ''} ({self.estimator.readout} readout)")
+        return " + ".join(parts)
+
     def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, Any]:
         self.check_batch(batch)
         phi_bev, bev_logits = self.bev(batch)

@@ -90,6 +90,8 @@ def warp_bev(phi: torch.Tensor, g: torch.Tensor, grid: GridSpec) -> torch.Tensor
 class CrossAttentionEstimator(nn.Module):
     """(Phi_bev, Phi_map) -> per-iteration estimates through patch tokens and attention (HOLO-CA)."""
 
+    readout = "regression"  # its head regresses the update from the attended features
+
     def __init__(
         self,
         bev: GridSpec,

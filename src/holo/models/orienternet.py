@@ -73,6 +73,14 @@ class OrienterNet(nn.Module):
             corr * (self.log_temperature.exp() / area.clamp(min=1.0))[:, None, None, None], prior_yaw
         )
 
+    def stage_names(self) -> list[str]:
+        """What produced each entry of ``pose_tile``: the learned matcher's pose volume."""
+        return ["learned matcher"]
+
+    def describe(self) -> str:
+        """The stages that run, in words."""
+        return f"{self.bev.mode} BEV + learned matcher"
+
     def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, Any]:
         self.check_batch(batch)
         phi_bev, bev_logits = self.bev(batch)

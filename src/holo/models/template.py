@@ -375,6 +375,14 @@ class TemplateMatcher(PoseVolume):
         occluders = batch["bev_target"][:, 1] > 0.5
         return camera_visibility(occluders, batch["sensor2ego_trans"][..., :2], self.bev_grid)
 
+    def stage_names(self) -> list[str]:
+        """What produced each entry of ``pose_tile``: the search alone."""
+        return ["exhaustive search"]
+
+    def describe(self) -> str:
+        """The stages that run, in words."""
+        return f"{'oracle' if self.bev is None else 'camera'} BEV + exhaustive search"
+
     def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, Any]:
         self.check_batch(batch)
         bev_prob, bev_logits = self.bev_probabilities(batch)

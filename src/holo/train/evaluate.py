@@ -204,6 +204,7 @@ def evaluate(
             "temperature": sequence.fusion.temperature,
             "floor": sequence.fusion.floor,
         }
+    report["model"], report["stages"] = module.model.describe(), module.model.stage_names()
     report["split"], report["checkpoint"] = split, None if checkpoint is None else str(checkpoint)
     report["skipped"] = len(skipped)
     return report
@@ -221,9 +222,11 @@ def _same_metrics(a: dict, b: dict, tol: float = 1e-3) -> bool:
     return all(close(v, b.get(k)) for k, v in a.items())
 
 
-def report_text(report: dict, name: str = "HOLO") -> str:
-    """The paper's tables as text: final iteration, per iteration, lateral/longitudinal, IoU."""
+def report_text(report: dict, name: str | None = None) -> str:
+    """The paper's tables as text: final estimate, per stage, lateral/longitudinal, IoU. ``name``
+    defaults to the model's description (its stages)."""
     seq = report.get("sequence")
+    name = name or report.get("model", "HOLO")
     if seq is None:
         title = name
     else:
@@ -232,13 +235,20 @@ def report_text(report: dict, name: str = "HOLO") -> str:
     rows = {title: report}
     if "single_frame" in report:
         rows["each keyframe alone"] = report["single_frame"]
-    if "coarse" in report and not _same_metrics(report["coarse"], report.get("single_frame", report)):
-        rows["coarse stage alone"] = report["coarse"]  # not when the search's estimate is the final one
+    searched_first = "coarse" in report and not _same_metrics(
+        report["coarse"], report.get("single_frame", report)
+    )  # not when the search's estimate is the final one
+    if searched_first:
+        rows["exhaustive search alone"] = report["coarse"]
     if "prior" in report:
         rows["prior (no localization)"] = report["prior"]
-    lines = [format_table(rows, title=f"Localization ({report.get('split', '')}, final iteration)")]
-    per = {f"iteration {i + 1}": r for i, r in enumerate(report["per_iteration"])}
-    lines += ["", format_table(per, title="Per iteration")]
+    lines = [format_table(rows, title=f"Localization ({report.get('split', '')}, final estimate)")]
+    stages = report.get("stages") or [f"iteration {i + 1}" for i in range(len(report["per_iteration"]))]
+    per = dict(zip(stages, report["per_iteration"], strict=True))
+    if searched_first:
+        per = {"exhaustive search": report["coarse"], **per}
+    if len(per) > 1:  # a table of stages only where more than one ran
+        lines += ["", format_table(per, title="Per stage")]
     lines += [
         "",
         f"lateral error {report['lateral_m']:.2f} m, longitudinal error {report['longitudinal_m']:.2f} m, "

@@ -32,8 +32,10 @@ def localization_figure(
     camera_names: list[str],
     path: str | Path,
     title: str = "",
+    iterations: bool = True,
 ) -> Path:
-    """Write the qualitative figure of one sample (batch index 0 of ``sample`` and ``out``)."""
+    """Write the qualitative figure of one sample (batch index 0 of ``sample`` and ``out``);
+    ``iterations``: whether ``out['pose_tile']`` holds HOLO's iterates (drawn as a path)."""
     n = sample["images"].shape[0]
     fig = plt.figure(figsize=(18, 8.2))
     gs = fig.add_gridspec(2, 12, height_ratios=[1, 2.6])
@@ -62,11 +64,19 @@ def localization_figure(
     if "coarse_pose_tile" in out:  # coarse-to-fine: the iterations start at the exhaustive estimate
         coarse = out["coarse_pose_tile"][0]
         start.append(map_grid.metric_to_pixel(coarse[:2].double().cpu()).numpy())
-        pose_arrow(ax, map_grid, coarse.tolist(), "orange", label="coarse (exhaustive search)")
-    path_uv = np.vstack([*start, path_uv])
-    ax.plot(
-        path_uv[:, 0], path_uv[:, 1], "o-", color="royalblue", ms=3, lw=1, label="iterates (from the prior)"
-    )
+        pose_arrow(ax, map_grid, coarse.tolist(), "orange", label="exhaustive search")
+    if iterations:
+        path_uv = np.vstack([*start, path_uv])
+        origin = "the search" if "coarse_pose_tile" in out else "the prior"
+        ax.plot(
+            path_uv[:, 0],
+            path_uv[:, 1],
+            "o-",
+            color="royalblue",
+            ms=3,
+            lw=1,
+            label=f"HOLO iterates (from {origin})",
+        )
     ax.plot(*start[0], "s", color="black", ms=5, label="prior (tile centre)")
     pose_arrow(ax, map_grid, sample["pose_gt_tile"].tolist(), "green", label="ground truth")
     pose_arrow(ax, map_grid, out["pose_tile"][-1][0].tolist(), "blue", label="estimate")

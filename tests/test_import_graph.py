@@ -1,5 +1,6 @@
-"""holo's layers: the import graph has no cycle, deferred imports inside functions included (only
-``if TYPE_CHECKING:`` blocks, which never run, are left out)."""
+"""holo's layers: the import graph has no cycle, deferred imports inside functions included, and none
+either once the ``if TYPE_CHECKING:`` blocks (which never run, but which readers and diagram tools
+follow) are counted too."""
 
 import ast
 from pathlib import Path
@@ -12,25 +13,27 @@ def _module_name(path: Path) -> str:
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
 
-def _runtime_imports(tree: ast.AST) -> set[str]:
-    """Every import that runs (module level and inside functions); ``if TYPE_CHECKING:`` blocks excluded."""
+def _runtime_imports(tree: ast.AST, type_checking: bool = False) -> set[str]:
+    """Every import that runs (module level and inside functions); ``if TYPE_CHECKING:`` blocks only
+    with ``type_checking``."""
     out: set[str] = set()
     for node in ast.iter_child_nodes(tree):
-        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+        if not type_checking and isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
             continue
         if isinstance(node, ast.Import):
             out |= {a.name for a in node.names}
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
             out |= {node.module} | {f"{node.module}.{a.name}" for a in node.names}
-        out |= _runtime_imports(node)
+        out |= _runtime_imports(node, type_checking)
     return out
 
 
-def import_graph() -> dict[str, set[str]]:
+def import_graph(type_checking: bool = False) -> dict[str, set[str]]:
     files = {_module_name(p): p for p in (SRC / "holo").rglob("*.py")}
     graph = {}
     for name, path in files.items():
-        deps = {d for d in _runtime_imports(ast.parse(path.read_text())) if d in files and d != name}
+        imports = _runtime_imports(ast.parse(path.read_text()), type_checking)
+        deps = {d for d in imports if d in files and d != name}
         # Importing holo.a.b runs holo/a/__init__.py first.
         deps |= {".".join(d.split(".")[:k]) for d in set(deps) for k in range(2, d.count(".") + 1)}
         graph[name] = {d for d in deps if d in files and d != name and not name.startswith(d + ".")}
@@ -61,6 +64,11 @@ def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
 
 def test_the_import_graph_has_no_cycle():
     assert find_cycle(import_graph()) is None, " -> ".join(find_cycle(import_graph()))
+
+
+def test_no_cycle_either_through_type_checking_imports():
+    graph = import_graph(type_checking=True)
+    assert find_cycle(graph) is None, " -> ".join(find_cycle(graph))
 
 
 def test_the_cycle_finder_finds_one():

@@ -32,7 +32,11 @@ def test_demo_end_to_end_on_a_reduced_sample_count(tmp_path, capsys, monkeypatch
     ]
     assert main(args) == 0
     text = capsys.readouterr().out
-    assert "shipped model (camera BEV + exhaustive search" in text and "sequence of 8 past keyframes" in text and "each keyframe alone" in text
+    assert (
+        "shipped model (camera BEV + exhaustive search" in text
+        and "sequence of 8 past keyframes" in text
+        and "each keyframe alone" in text
+    )
     assert "R@1m" in text
     report = json.loads((tmp_path / "out" / "metrics.json").read_text())
     assert report["n"] == 4 and report["single_frame"]["n"] == 4

@@ -3,16 +3,27 @@
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from collections.abc import Sequence
+from typing import Protocol
 
 import numpy as np
 import shapely
 from shapely import STRtree
 
 from holo.geometry import GridSpec
+from holo.osm.align import Alignment
+from holo.osm.types import Building, Road
 
-if TYPE_CHECKING:  # the reader builds the index: a runtime import would be a cycle
-    from holo.osm.reader import OSMMap
+
+class MapLayers(Protocol):
+    """What an index is built over: an ``OSMMap`` (the reader builds the index, so the index names only
+    the map's fields, not the reader's type)."""
+
+    roads: Sequence[Road]
+    buildings: Sequence[Building]
+    alignment: Alignment
+    bounds: tuple[float, float, float, float] | None
+    source: str
 
 
 def tile_footprint(x: float, y: float, yaw: float, grid: GridSpec, margin_m: float = 0.0) -> shapely.Polygon:
@@ -30,7 +41,7 @@ class MapIndex:
     rings, exterior first) and, per road width, the buffered road polygons.
     """
 
-    def __init__(self, osm_map: OSMMap) -> None:
+    def __init__(self, osm_map: MapLayers) -> None:
         self.map = osm_map
         self.road_lines = np.array([r.line for r in osm_map.roads], dtype=object)
         self.building_polygons = np.array([b.polygon for b in osm_map.buildings], dtype=object)

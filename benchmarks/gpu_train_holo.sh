@@ -5,7 +5,7 @@
 #
 # The benchmark's dataroot (docs/benchmark.md) is rendered first where it is missing; the oracle BEV
 # reads no image, so it is rendered at 64x36 px (its maps, BEV targets and poses are those of the
-# benchmark). DEVICE=cpu TRAIN_S=20 BATCH=2 is the smoke run of this script.
+# benchmark). PYTHON=.venv/bin/python DEVICE=cpu TRAIN_S=40 BATCH=2 WORKERS=0 LIMIT=4 is its smoke run.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source benchmarks/gpu_env.sh

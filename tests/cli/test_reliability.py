@@ -34,7 +34,12 @@ CASES = [
         1,
         "seed must be >= 0",
     ),
-    ("`--limit 0`", ["eval", "configs/template_oracle.yaml", "--limit", "0"], 1, "--limit must be >= 1"),
+    (
+        "`--limit 0`",
+        ["eval", "configs/template_oracle.yaml", "--limit", "0"],
+        2,
+        "argument --limit: expected an integer >= 1, got '0'",
+    ),
     ("a missing checkpoint", ["eval", "--checkpoint", "{tmp}/none.ckpt"], 1, "none.ckpt does not exist"),
     ("a tensor saved as .ckpt", ["eval", "--checkpoint", "{tmp}/tensor.ckpt"], 1, "not a holo checkpoint"),
     (
@@ -84,7 +89,11 @@ def test_bad_input_gets_one_line(name, argv, code, message, tmp_path, capsys, mo
     torch.save(torch.zeros(3), tmp_path / "tensor.ckpt")
     monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
     args = [a.format(osm=helsinki_osm(), tmp=tmp_path, root=synth_root) for a in argv]
-    assert main(args) == code
+    try:
+        rc = main(args)
+    except SystemExit as exc:  # argparse refused an option's value
+        rc = exc.code
+    assert rc == code
     err = capsys.readouterr().err
     if code:
         assert message in err and len(err.strip().splitlines()) == 1, err

@@ -149,8 +149,9 @@ def test_unknown_override_and_missing_checkpoint(trained, capsys):
     assert "did you mean 'train.steps'" in capsys.readouterr().err
     assert main(["eval", str(cfg_path), "--checkpoint", "/nonexistent.ckpt"]) == 1
     assert "does not exist" in capsys.readouterr().err
-    assert main(["eval", "configs/template_oracle.yaml", "--limit", "0"]) == 1  # once: everything
-    assert "--limit must be >= 1" in capsys.readouterr().err
+    with pytest.raises(SystemExit, match="2"):
+        main(["eval", "configs/template_oracle.yaml", "--limit", "0"])
+    assert "argument --limit: expected an integer >= 1" in capsys.readouterr().err
 
 
 @pytest.mark.slow

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from holo.cli.args import count
 from holo.config import apply_overrides
 from holo.files import atomic_path
 
@@ -29,8 +30,6 @@ def _fit(args: argparse.Namespace) -> int:
     from holo.inference import checkpoint_config, load_model, read_checkpoint
     from holo.models.template import build_template, class_models_config
 
-    if args.samples < 1:
-        raise InputError(f"--samples must be >= 1, got {args.samples}")
     cfg = apply_overrides(checkpoint_config(args.checkpoint), args.overrides)
     model, _ = load_model(args.checkpoint, cfg)
     if not hasattr(model, "bev"):
@@ -81,11 +80,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("fit-coarse", help="fit the coarse stage's class models to a checkpoint's own BEV")
     p.add_argument("--checkpoint", required=True, help="HOLO checkpoint whose BEV the stage is fitted to")
     p.add_argument("--split", default="train", help="split the samples come from (default train)")
-    p.add_argument("--samples", type=int, default=256, help="samples, evenly spread over the split")
+    p.add_argument("--samples", type=count(1), default=256, help="samples, evenly spread over the split")
     p.add_argument("--out", help="write a copy of the checkpoint with the fitted coarse stage enabled")
     p.add_argument(
         "--refine-iterations",
-        type=int,
+        type=count(0),
         help="HOLO iterations after the search in the written checkpoint (default: all; 0: none)",
     )
     p.add_argument(
@@ -94,6 +93,6 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=(10.0, 20.0),
         help="range rings from the ego (metres, comma-separated; 'none': one ring), each with its own class models",
     )
-    p.add_argument("--workers", type=int, default=0, help="data loader worker processes")
+    p.add_argument("--workers", type=count(0), default=0, help="data loader worker processes")
     p.add_argument("overrides", nargs="*", help="config overrides key=value")
     p.set_defaults(func=_fit)

@@ -19,6 +19,7 @@ from pathlib import Path
 
 from omegaconf import OmegaConf
 
+from holo.cli.args import count, positive
 from holo.errors import InputError
 
 #: Defaults of --data and --out, relative to the current working directory.
@@ -102,12 +103,6 @@ def run(args: argparse.Namespace) -> int:
     ckpt = shipped_checkpoint() if args.checkpoint is None else Path(args.checkpoint)
     if not ckpt.is_file():
         raise InputError(f"checkpoint {ckpt} not found")
-    if args.scenes < 1:
-        raise InputError(f"--scenes must be >= 1, got {args.scenes}")
-    if args.sequence < 0:
-        raise InputError(f"--sequence must be >= 0, got {args.sequence}")
-    if not args.duration > 0:
-        raise InputError(f"--duration must be positive, got {args.duration}")
     out = Path(args.out)
     root = demo_dataset(Path(args.data), args.scenes, (352, 198), args.duration, args.osm)
     print(f"[2/4] model: {ckpt}")
@@ -161,17 +156,19 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=str(DEFAULT_DATA),
         help=f"where the demo dataset is cached (default ./{DEFAULT_DATA.as_posix()})",
     )
-    p.add_argument("--scenes", type=int, default=3, help="drives to render and localize (default 3)")
-    p.add_argument("--duration", type=float, default=20.0, help="seconds of driving per scene")
-    p.add_argument("--limit", type=int, help="localize only the first N samples")
+    p.add_argument(
+        "--scenes", type=count(1, 1000), default=3, help="drives to render and localize (default 3)"
+    )
+    p.add_argument("--duration", type=positive(3600.0), default=20.0, help="seconds of driving per scene")
+    p.add_argument("--limit", type=count(1), help="localize only the first N samples")
     p.add_argument(
         "--sequence",
-        type=int,
+        type=count(0),
         default=8,
         metavar="K",
         help="also fuse each keyframe with its drive's K previous keyframes (default 8; 0: keyframes alone)",
     )
-    p.add_argument("--figures", type=int, default=3, help="localization figures to write")
+    p.add_argument("--figures", type=count(0), default=3, help="localization figures to write")
     p.add_argument(
         "--out",
         default=str(DEFAULT_OUT),

@@ -45,11 +45,15 @@ class DefaultsFormatter(argparse.HelpFormatter):
 
 
 class HoloParser(argparse.ArgumentParser):
-    """``holo``'s parsers (sub-commands included): defaults shown in ``--help``."""
+    """``holo``'s parsers (sub-commands included): defaults shown in ``--help``, and a usage error as one
+    line naming the option (exit status 2), like every other error of holo."""
 
     def __init__(self, *args, **kwargs) -> None:
         kwargs.setdefault("formatter_class", DefaultsFormatter)
         super().__init__(*args, **kwargs)
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def build_parser() -> argparse.ArgumentParser:

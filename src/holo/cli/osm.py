@@ -9,6 +9,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from holo.cli.args import count, positive
 from holo.errors import InputError
 from holo.geometry import GridSpec
 from holo.osm import CLASSES, DEFAULT_ROAD_CLASSES, CityRaster, rasterize_tile, read_osm, resolve_origin
@@ -198,14 +199,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     fetch.add_argument("--out", required=True, help="output .osm (XML) file, written atomically")
     fetch.add_argument("--url", default=None, help="Overpass interpreter URL (default: overpass-api.de)")
     fetch.add_argument(
-        "--timeout", type=float, default=180.0, help="seconds per attempt (default %(default)s)"
-    )
-    fetch.add_argument("--retries", type=int, default=4, help="retries after a failure (default %(default)s)")
-    fetch.add_argument(
-        "--max-mb", type=float, default=512.0, help="largest reply accepted (default %(default)s)"
+        "--timeout", type=positive(3600.0), default=180.0, help="seconds per attempt (default %(default)s)"
     )
     fetch.add_argument(
-        "--max-area-km2", type=float, default=100.0, help="largest area asked for (default %(default)s)"
+        "--retries", type=count(0, 100), default=4, help="retries after a failure (default %(default)s)"
+    )
+    fetch.add_argument(
+        "--max-mb", type=positive(1e5), default=512.0, help="largest reply accepted (default %(default)s)"
+    )
+    fetch.add_argument(
+        "--max-area-km2", type=positive(), default=100.0, help="largest area asked for (default %(default)s)"
     )
     fetch.set_defaults(func=_fetch)
 
@@ -234,8 +237,6 @@ def _fetch_area(args: argparse.Namespace, known_area, bbox_type):
 def _fetch(args: argparse.Namespace) -> int:
     from holo.osm.fetch import OVERPASS_URL, BBox, fetch_osm, known_area
 
-    if args.retries < 0 or not args.timeout > 0 or not args.max_mb > 0:
-        raise InputError("--retries must be >= 0, --timeout and --max-mb positive")
     bbox = _fetch_area(args, known_area, BBox)
     out = fetch_osm(
         bbox,

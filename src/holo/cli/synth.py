@@ -9,6 +9,7 @@ import signal
 import sys
 from dataclasses import replace
 
+from holo.cli.args import count, fraction, non_negative, positive
 from holo.errors import HoloError, InputError
 
 #: Dataset layouts ``--format`` writes, with the default ``--image-size`` (width, height) of each.
@@ -56,7 +57,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     src.add_argument("--osm", help="OSM extract (.osm, .osm.bz2, .osm.pbf)")
     src.add_argument("--procedural", action="store_true", help="generate a procedural city instead")
     p.add_argument("--out", required=True, help="output dataroot (must not exist unless --overwrite)")
-    p.add_argument("--scenes", type=int, default=4, help="number of scenes (default 4)")
+    p.add_argument("--scenes", type=count(1), default=4, help="number of scenes (default 4)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument(
         "--image-size",
@@ -65,29 +66,40 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="WxH",
         help="default 800x450 (nuscenes); 512x388 for av2 (its landscape cameras; ring_front_center is HxW)",
     )
-    p.add_argument("--duration", type=float, default=20.0, help="scene length in seconds (default 20)")
-    p.add_argument("--traffic", type=int, default=6, help="moving cars per scene (default 6)")
+    p.add_argument(
+        "--duration", type=positive(3600.0), default=20.0, help="scene length in seconds (default 20)"
+    )
+    p.add_argument("--traffic", type=count(0, 200), default=6, help="moving cars per scene (default 6)")
     p.add_argument("--version", default="v1.0-holo", help="nuScenes version folder (default v1.0-holo)")
     p.add_argument("--conditions", default="day,dusk,night,rain", help="lighting conditions to draw from")
-    p.add_argument("--drift-sigma", type=float, default=2.0, help="SD-map drift std per axis, m (default 2)")
-    p.add_argument("--jitter", type=float, default=0.5, help="SD-map per-node jitter std, m (default 0.5)")
-    p.add_argument("--drop-roads", type=float, default=0.05, help="fraction of roads missing from the SD map")
-    p.add_argument("--drop-buildings", type=float, default=0.1, help="fraction of buildings missing")
+    p.add_argument(
+        "--drift-sigma",
+        type=non_negative(100.0),
+        default=2.0,
+        help="SD-map drift std per axis, m (default 2)",
+    )
+    p.add_argument(
+        "--jitter", type=non_negative(100.0), default=0.5, help="SD-map per-node jitter std, m (default 0.5)"
+    )
+    p.add_argument(
+        "--drop-roads", type=fraction, default=0.05, help="fraction of roads missing from the SD map"
+    )
+    p.add_argument("--drop-buildings", type=fraction, default=0.1, help="fraction of buildings missing")
     p.add_argument(
         "--val-fraction",
-        type=float,
+        type=fraction,
         default=0.25,
         help="fraction of the scenes that are validation drives (default 0.25; at least one of each split "
         "unless 1)",
     )
     p.add_argument(
         "--val-area",
-        type=float,
+        type=fraction,
         default=0.0,
         help="northern fraction of the world kept for the validation drives (default 0: split by scene)",
     )
     p.add_argument(
-        "--area-gap", type=float, default=300.0, help="m between train and val areas (default 300)"
+        "--area-gap", type=non_negative(), default=300.0, help="m between train and val areas (default 300)"
     )
     p.add_argument("--overwrite", action="store_true", help="replace an existing output directory")
     p.add_argument(
@@ -124,10 +136,6 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists() and not args.overwrite:
         raise InputError(f"output directory {out} already exists (pass --overwrite to replace it)")
-    if not args.duration > 0:
-        raise InputError(f"--duration must be positive, got {args.duration}")
-    if args.traffic < 0:
-        raise InputError(f"--traffic must be >= 0, got {args.traffic}")
     av2 = None
     if args.format == "av2":
         from holo.data.av2 import require_pyarrow

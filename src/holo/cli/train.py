@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from holo.cli.args import count, positive
 from holo.config import apply_overrides, load_config
 
 
@@ -91,23 +92,23 @@ def register(sub: argparse._SubParsersAction) -> None:
     e.add_argument("--checkpoint", help="trained weights (not needed for model.name=template)")
     e.add_argument("--split", default="val", help="split to evaluate (all: every scene)")
     e.add_argument("--json", help="write the numbers to this JSON file")
-    e.add_argument("--noise-m", type=float, help="prior translation noise (robustness table: 40)")
-    e.add_argument("--bev-mpp", type=float, help="BEV resolution (cross-resolution table: 0.5)")
+    e.add_argument("--noise-m", type=positive(1000.0), help="prior translation noise (robustness table: 40)")
+    e.add_argument("--bev-mpp", type=positive(), help="BEV resolution (cross-resolution table: 0.5)")
     e.add_argument(
         "--sequence",
-        type=int,
+        type=count(0),
         metavar="K",
         help="fuse each keyframe's search with its drive's K previous keyframes by odometry (sequence.*)",
     )
     e.add_argument(
         "--future",
-        type=int,
+        type=count(0),
         metavar="F",
         help="offline smoothing: also fuse the drive's F next keyframes (sequence.future)",
     )
-    e.add_argument("--workers", type=int, default=0, help="data loader worker processes")
+    e.add_argument("--workers", type=count(0), default=0, help="data loader worker processes")
     e.add_argument("--device", default="cpu", help="cpu or cuda[:N]")
-    e.add_argument("--limit", type=int, help="evaluate only the first N samples")
+    e.add_argument("--limit", type=count(1), help="evaluate only the first N samples")
     e.add_argument("overrides", nargs="*", help="config overrides key=value")
     e.set_defaults(func=_eval)
 

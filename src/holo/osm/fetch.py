@@ -120,7 +120,7 @@ def fetch_osm(
 ) -> Path:
     """Download ``bbox`` to ``out`` (.osm XML); returns ``out``. Errors name the URL and what failed."""
     out = Path(out)
-    if bbox.area_km2() > max_area_km2:
+    if not bbox.area_km2() <= max_area_km2:  # NaN compares false: refused too
         raise InputError(
             f"bounding box covers {bbox.area_km2():.0f} km², more than the {max_area_km2:g} km² allowed "
             "(split it, or raise --max-area-km2)"

@@ -77,6 +77,18 @@ def test_missing_and_foreign_checkpoints(tmp_path):
         load_checkpoint(bad)
 
 
+def test_a_checkpoint_with_a_nan_weight_is_refused_by_name(oracle_checkpoint, tmp_path, capsys):
+    ckpt, _ = oracle_checkpoint
+    saved = torch.load(ckpt, weights_only=False)
+    name = next(k for k, v in saved["state_dict"].items() if v.is_floating_point() and "estimator" in k)
+    saved["state_dict"][name][..., 0] = float("nan")
+    torch.save(saved, tmp_path / "nan.ckpt")
+    with pytest.raises(InputError, match=rf"weight {name[len('model.') :]} holds NaN"):
+        load_checkpoint(tmp_path / "nan.ckpt")
+    assert main(["eval", "--checkpoint", str(tmp_path / "nan.ckpt")]) == 1
+    assert "holds NaN or infinite values" in capsys.readouterr().err
+
+
 def test_checkpoint_from_another_config_names_the_keys(oracle_checkpoint):
     ckpt, cfg = oracle_checkpoint
     cfg.model.estimator.iterations = 2

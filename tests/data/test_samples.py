@@ -241,3 +241,28 @@ def test_truncated_images_and_broken_calibration_are_refused_or_skipped(synth_ro
     report = evaluate(cfg, None, split="val", num_workers=1)
     assert report["skipped"] == len(nan) + 1
     assert report["n"] == len(ds) - len(nan) - 1
+
+
+def test_tables_with_a_repeated_token_or_a_file_outside_the_dataroot_are_refused(synth_root, tmp_path):
+    """The devkit would keep the last of two rows with one token, and join any filename to the dataroot."""
+    import json
+
+    def broken_copy(name: str, edit):
+        root = tmp_path / name
+        shutil.copytree(synth_root, root, ignore=shutil.ignore_patterns("cache", "samples"))
+        table = root / "v1.0-holo" / "sample_data.json"
+        rows = json.loads(table.read_text())
+        edit(rows)
+        table.write_text(json.dumps(rows))
+        return root
+
+    def repeat(rows):
+        rows.append({**rows[0], "filename": "samples/elsewhere.jpg"})
+
+    root = broken_copy("repeated", repeat)
+    with pytest.raises(InputError, match=r"sample_data\.json: token .* appears more than once"):
+        build_dataset(synth_config(root), "val", train=False)
+    for name, filename in (("up", "../../../../etc/passwd"), ("absolute", "/etc/passwd")):
+        root = broken_copy(name, lambda rows, f=filename: [r.update(filename=f) for r in rows])
+        with pytest.raises(InputError, match=r"sample_data\.json: sample_data .* outside the dataroot"):
+            build_dataset(synth_config(root), "val", train=False)

@@ -9,7 +9,7 @@ its own split file, SD map and origin in ``DATAROOT/holo/``.
 from __future__ import annotations
 
 from functools import cached_property
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 
 import numpy as np
 import shapely
@@ -101,7 +101,16 @@ class NuScenesAdapter:
     def nusc(self):
         from nuscenes.nuscenes import NuScenes
 
-        return NuScenes(version=self.version, dataroot=str(self.dataroot), verbose=False)
+        nusc = NuScenes(version=self.version, dataroot=str(self.dataroot), verbose=False)
+        for table in nusc.table_names:
+            rows = getattr(nusc, table)
+            if len(nusc._token2ind[table]) != len(rows):  # the devkit keeps the last row of a token
+                seen: set[str] = set()
+                dup = next(r["token"] for r in rows if r["token"] in seen or seen.add(r["token"]))
+                raise InputError(
+                    f"{self.dataroot / self.version / (table + '.json')}: token {dup} appears more than once"
+                )
+        return nusc
 
     @property
     def is_synthetic(self) -> bool:
@@ -160,10 +169,17 @@ class NuScenesAdapter:
                     float(ep["translation"][1]),
                     quaternion_yaw(ep["rotation"]),
                 )
+            filename = PurePosixPath(sd["filename"])
+            if filename.is_absolute() or ".." in filename.parts:
+                # A dataroot's files lie inside it (its samples/ may be a link to another disk).
+                raise InputError(
+                    f"{self.dataroot / self.version / 'sample_data.json'}: sample_data {sd['token']} names "
+                    f"{sd['filename']!r}, outside the dataroot"
+                )
             cams.append(
                 CameraFrame(
                     name=name,
-                    image_path=self.dataroot / sd["filename"],
+                    image_path=self.dataroot / filename,
                     intrinsics=np.asarray(cs["camera_intrinsic"], dtype=np.float64),
                     sensor2ego_rot=quaternion_matrix(cs["rotation"]),
                     sensor2ego_trans=np.asarray(cs["translation"], dtype=np.float64),

@@ -76,6 +76,10 @@ def load_model(
     state = {k[len("model.") :]: v for k, v in ckpt["state_dict"].items() if k.startswith("model.")}
     if not state:
         raise InputError(f"checkpoint {path} holds no model weights")
+    # A NaN weight gives a blank BEV and a finite estimate tens of metres off, with nothing to see.
+    bad = next((k for k, v in state.items() if v.is_floating_point() and not torch.isfinite(v).all()), None)
+    if bad is not None:
+        raise InputError(f"checkpoint {path}: weight {bad} holds NaN or infinite values")
     try:
         model.load_state_dict({k: v.float() if v.dtype == torch.float16 else v for k, v in state.items()})
     except RuntimeError as exc:

@@ -266,3 +266,20 @@ def test_tables_with_a_repeated_token_or_a_file_outside_the_dataroot_are_refused
         root = broken_copy(name, lambda rows, f=filename: [r.update(filename=f) for r in rows])
         with pytest.raises(InputError, match=r"sample_data\.json: sample_data .* outside the dataroot"):
             build_dataset(synth_config(root), "val", train=False)
+
+
+def test_an_image_of_another_size_than_its_table_says_is_refused(synth_root, tmp_path):
+    """Its intrinsics are of the table's size: used as they are, a resized image moves the yaw by degrees."""
+    import cv2
+
+    root = tmp_path / "resized"
+    shutil.copytree(synth_root, root, ignore=shutil.ignore_patterns("cache"))
+    ds = build_dataset(synth_config(root), "val", train=False)
+    victim = ds.frames[0].cameras[1].image_path
+    img = cv2.imread(str(victim))
+    cv2.imwrite(str(victim), cv2.resize(img, (img.shape[1] // 2, img.shape[0] // 2)))
+    h, w = img.shape[:2]
+    with pytest.raises(
+        InputError, match=rf"{victim.name} is {w // 2}x{h // 2} px, its table .* of {w}x{h} px"
+    ):
+        ds[0]

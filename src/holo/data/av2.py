@@ -343,7 +343,7 @@ class AV2Adapter:
         poses = _Poses(log_dir / POSES_FILE)
         calib = self._calibration(log_dir)
         stamps = {cam: self._image_stamps(log_dir, cam) for cam in self.cameras}
-        intrinsics = {}
+        intrinsics, sizes = {}, {}
         for cam, (k, _, _, (w0, h0)) in calib.items():
             # K refers to the released image size; a dataset with resized images keeps its calibration.
             h, w = image_hw(log_dir / "sensors" / "cameras" / cam / f"{stamps[cam][0]}.jpg")
@@ -352,7 +352,7 @@ class AV2Adapter:
                 k = k.copy()
                 k[0, 0], k[1, 1] = k[0, 0] * sx, k[1, 1] * sy
                 k[0, 2], k[1, 2] = (k[0, 2] + 0.5) * sx - 0.5, (k[1, 2] + 0.5) * sy - 0.5
-            intrinsics[cam] = k
+            intrinsics[cam], sizes[cam] = k, (h, w)  # every image of the camera must keep that size
         ref = stamps[self.reference]
         frames, dropped = [], 0
         for t_ref in ref[select_keyframes(ref, self.keyframe_hz)]:
@@ -381,6 +381,7 @@ class AV2Adapter:
                         intrinsics=intrinsics[cam],
                         sensor2ego_rot=rot,
                         sensor2ego_trans=trans,
+                        size=sizes[cam],
                     )
                 )
             frames.append(

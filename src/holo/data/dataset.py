@@ -171,6 +171,11 @@ class LocalizationDataset(Dataset):
         for cam in cams:
             check_camera(cam.intrinsics, cam.sensor2ego_rot, cam.sensor2ego_trans, f"camera {cam.name}")
             files.append(read_image(cam.image_path))
+            if cam.size is not None and files[-1][1] != tuple(cam.size):
+                (h, w), (th, tw) = files[-1][1], cam.size
+                raise InputError(
+                    f"image {cam.image_path} is {w}x{h} px, its table and intrinsics are of {tw}x{th} px"
+                )
         affines = camera_transforms([hw for _, hw in files], out_hw, self.cfg.augment, aug_rng)
         decoded = [
             decode_image(data, cam.image_path, float(np.abs(a[:, :2]).max()), hw)

@@ -24,6 +24,9 @@ class CameraFrame:
     intrinsics: np.ndarray  # [3, 3] of the image as stored on disk
     sensor2ego_rot: np.ndarray  # [3, 3]
     sensor2ego_trans: np.ndarray  # [3]
+    # (height, width) in pixels that the dataset's tables give the image (its intrinsics are of that
+    # size); None where the tables say nothing.
+    size: tuple[int, int] | None = None
 
 
 @dataclass(frozen=True)

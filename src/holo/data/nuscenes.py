@@ -183,6 +183,9 @@ class NuScenesAdapter:
                     intrinsics=np.asarray(cs["camera_intrinsic"], dtype=np.float64),
                     sensor2ego_rot=quaternion_matrix(cs["rotation"]),
                     sensor2ego_trans=np.asarray(cs["translation"], dtype=np.float64),
+                    size=(int(sd["height"]), int(sd["width"]))
+                    if sd.get("height") and sd.get("width")
+                    else None,
                 )
             )
         return Frame(token=sample["token"], scene=scene, location=location, cameras=tuple(cams), ego_pose=ego)

@@ -61,6 +61,24 @@ CASES = [
         "train.steps must be >= 3",
     ),
     (
+        "`train.lr=nan`",
+        ["train", "configs/holo_synth_oracle.yaml", "--run-dir", "{tmp}/run", "train.lr=nan"],
+        1,
+        "train.lr must be a finite number > 0, got nan",
+    ),
+    (
+        "`train.batch_size=0`",
+        ["train", "configs/holo_synth_oracle.yaml", "--run-dir", "{tmp}/run", "train.batch_size=0"],
+        1,
+        "train.batch_size must be a finite number >= 1, got 0",
+    ),
+    (
+        "`train.threads=-2`",
+        ["train", "configs/holo_synth_oracle.yaml", "--run-dir", "{tmp}/run", "train.threads=-2"],
+        1,
+        "train.threads must be a finite number >= 1, got -2",
+    ),
+    (
         "a misspelt key",
         ["train", "configs/holo_synth_oracle.yaml", "train.stpes=5"],
         1,

@@ -4,6 +4,7 @@ progress bar, validation every K steps, DDP across devices and nodes, mixed prec
 from __future__ import annotations
 
 import fcntl
+import math
 import os
 import warnings
 from collections.abc import Iterator
@@ -104,6 +105,26 @@ def build_trainer(cfg: DictConfig, run_dir: Path) -> L.Trainer:
     )
 
 
+def check_train_section(t: DictConfig) -> None:
+    """Refuse, by key, the ``train`` values that would fail later with a traceback or train on NaN."""
+    ranges = {
+        "lr": (t.lr, 0.0, math.inf, True),
+        "weight_decay": (t.weight_decay, 0.0, math.inf, False),
+        "grad_clip": (t.grad_clip, 0.0, math.inf, False),
+        "pct_start": (t.pct_start, 0.0, 1.0, True),
+        "batch_size": (t.batch_size, 1, math.inf, False),
+        "accumulate": (t.accumulate, 1, math.inf, False),
+        "num_workers": (t.num_workers, 0, math.inf, False),
+        "threads": (1 if t.threads is None else t.threads, 1, math.inf, False),
+    }
+    for key, (value, low, high, open_low) in ranges.items():
+        ok = math.isfinite(value) and (value > low if open_low else value >= low) and value <= high
+        if not ok:
+            bound = f"> {low:g}" if open_low else f">= {low:g}"
+            bound += f" and <= {high:g}" if high < math.inf else ""
+            raise InputError(f"train.{key} must be a finite number {bound}, got {value}")
+
+
 def check_run_dir(run_dir: Path, resume: bool) -> None:
     """Refuse what would silently mix two trainings in one run directory."""
     last = run_dir / "checkpoints" / "last.ckpt"
@@ -172,6 +193,7 @@ def train(cfg: DictConfig, run_dir: str | Path, resume: bool = False) -> Path:
     steps = cfg.train.steps
     if steps < 1 or (cfg.train.scheduler == "onecycle" and steps < 3):
         raise InputError(f"train.steps must be >= 3 with the OneCycle schedule (>= 1 without), got {steps}")
+    check_train_section(cfg.train)
     require_dataroot(cfg.data)  # before Lightning starts: one line, not a log
     # DDP workers (launched with these set) share the run directory with the launching process.
     if any(os.environ.get(k, "0") != "0" for k in ("LOCAL_RANK", "RANK", "NODE_RANK")):

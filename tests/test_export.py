@@ -89,6 +89,22 @@ def test_a_checkpoint_with_a_nan_weight_is_refused_by_name(oracle_checkpoint, tm
     assert "holds NaN or infinite values" in capsys.readouterr().err
 
 
+def test_a_checkpoint_lacking_a_weight_or_holding_a_foreign_one_names_it(oracle_checkpoint, tmp_path):
+    ckpt, _ = oracle_checkpoint
+    saved = torch.load(ckpt, weights_only=False)
+    gone = next(k for k in saved["state_dict"] if k.startswith("model.estimator"))
+    lacking = {**saved, "state_dict": {k: v for k, v in saved["state_dict"].items() if k != gone}}
+    torch.save(lacking, tmp_path / "lacking.ckpt")
+    with pytest.raises(InputError, match=rf"lacks 1 weight\(s\) of this model, e.g. {gone[len('model.') :]}"):
+        load_checkpoint(tmp_path / "lacking.ckpt")
+    extra = {**saved, "state_dict": {**saved["state_dict"], "model.estimator.stray": torch.zeros(2)}}
+    torch.save(extra, tmp_path / "extra.ckpt")
+    with pytest.raises(
+        InputError, match=r"holds 1 weight\(s\) this model has no place for, e.g. estimator.stray"
+    ):
+        load_checkpoint(tmp_path / "extra.ckpt")
+
+
 def test_checkpoint_from_another_config_names_the_keys(oracle_checkpoint):
     ckpt, cfg = oracle_checkpoint
     cfg.model.estimator.iterations = 2

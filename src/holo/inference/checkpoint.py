@@ -80,6 +80,14 @@ def load_model(
     bad = next((k for k, v in state.items() if v.is_floating_point() and not torch.isfinite(v).all()), None)
     if bad is not None:
         raise InputError(f"checkpoint {path}: weight {bad} holds NaN or infinite values")
+    expected = model.state_dict()
+    missing, extra = sorted(set(expected) - set(state)), sorted(set(state) - set(expected))
+    if missing or extra:
+        what = [f"lacks {len(missing)} weight(s) of this model, e.g. {missing[0]}"] if missing else []
+        what += (
+            [f"holds {len(extra)} weight(s) this model has no place for, e.g. {extra[0]}"] if extra else []
+        )
+        raise InputError(f"checkpoint {path} {' and '.join(what)}")
     try:
         model.load_state_dict({k: v.float() if v.dtype == torch.float16 else v for k, v in state.items()})
     except RuntimeError as exc:

@@ -25,6 +25,7 @@ BAD = [
     ("fit-coarse --checkpoint {tmp}/none.ckpt", "--refine-iterations", ["-1"]),
     ("fit-coarse --checkpoint {tmp}/none.ckpt", "--samples", ["0"]),
     ("demo --data {tmp}/d --out {tmp}/o", "--scenes", ["0"]),
+    ("export --checkpoint {tmp}/none.ckpt --onnx {tmp}/m.onnx", "--opset", ["3"]),
     ("demo --data {tmp}/d --out {tmp}/o", "--duration", ["inf"]),
 ]
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from holo.cli.args import count
+
 
 def _export(args: argparse.Namespace) -> int:
     from holo.errors import InputError
@@ -38,5 +40,5 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--checkpoint", required=True, help="trained checkpoint to export")
     p.add_argument("--onnx", help="output .onnx path (run it with holo.Localizer.from_onnx)")
     p.add_argument("--weights", help="also write a slim inference checkpoint (float16 weights + config)")
-    p.add_argument("--opset", type=int, default=17, help="ONNX opset version")
+    p.add_argument("--opset", type=count(16), default=17, help="ONNX opset version (grid_sample needs 16)")
     p.set_defaults(func=_export)

@@ -104,6 +104,10 @@ def test_report_tables_every_run_and_draws_the_chosen_ones(tmp_path, capsys):
     (tmp_path / "pose" / "eval.json").unlink()
     with pytest.raises(InputError, match="no evaluation"):
         benchmark_report({"Pose": tmp_path / "pose"}, tmp_path / "out")
+    for wrong in ([1, 2], {"n": 3}):  # a list, and a dict that holds no metrics
+        (tmp_path / "pose" / "eval.json").write_text(json.dumps(wrong))
+        with pytest.raises(InputError, match=r"eval\.json: not a holo eval report"):
+            benchmark_report({"Pose": tmp_path / "pose"}, tmp_path / "out")
     with pytest.raises(InputError, match="not reported"):
         benchmark_report({"Homography": tmp_path / "homo"}, tmp_path / "out", compare=[("Homography", "X")])
     with pytest.raises(InputError, match="not reported"):

@@ -42,9 +42,17 @@ def _read_eval(run_dir: Path) -> dict:
     if not path.is_file():
         raise InputError(f"{path}: no evaluation (run `holo eval CONFIG --checkpoint ... --json {path}`)")
     try:
-        return json.loads(path.read_text())
+        report = json.loads(path.read_text())
     except json.JSONDecodeError as exc:
         raise InputError(f"{path}: not valid JSON ({exc})") from exc
+    missing = [
+        k
+        for k in ("position_recall", "orientation_recall", "ape_m", "aoe_deg", "n")
+        if not isinstance(report, dict) or k not in report
+    ]
+    if missing:
+        raise InputError(f"{path}: not a holo eval report (no {', '.join(missing)})")
+    return report
 
 
 def _samples(report: dict, label: str) -> dict:

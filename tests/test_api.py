@@ -100,7 +100,16 @@ def test_localizer_refuses_calibration_and_priors_that_give_wrong_poses(setup):
     mirrored[:, :, 0] *= -1  # orthonormal but det -1
     refused(r"not a rotation .*det = -1", r=mirrored)
     refused(r"sensor2ego_trans has NaN", t=t * np.nan)
-    refused(r"images must be HxWx3 uint8 RGB arrays, got \(\d+, \d+\)", imgs=[i[..., 0] for i in imgs])
+    refused(
+        r"images must be non-empty HxWx3 uint8 RGB arrays, got \(\d+, \d+\)", imgs=[i[..., 0] for i in imgs]
+    )
+    refused(r"images must be non-empty .* got \(0, 0, 3\)", imgs=[np.zeros((0, 0, 3), np.uint8)] * len(imgs))
+    refused(r"prior must be numbers of shape \[3\], got str", prior="north of the station")
+
+
+def test_a_bad_device_name_is_named_not_the_checkpoint(oracle_checkpoint):
+    with pytest.raises(InputError, match="device 'gpu0' is not a device name"):
+        Localizer.from_checkpoint(oracle_checkpoint[0], device="gpu0")
 
 
 def test_inference_needs_no_lightning(oracle_checkpoint):
@@ -164,6 +173,8 @@ def test_sequence_localizer_matches_the_sequence_evaluation(synth_root, tmp_path
     np.testing.assert_allclose(smoothed[-1], errors[-1], atol=1e-6)  # the last has no next keyframe
     with pytest.raises(InputError, match="use push/flush"):
         smooth.localize("d", imgs, k, r, t, prior, gt, sd)
+    with pytest.raises(InputError, match="odometry must be finite"):
+        seq.localize("d", imgs, k, r, t, prior, gt * np.array([1.0, np.nan, 1.0]), sd)
     with pytest.raises(InputError, match="one rig at a time"):
         seq.localize(
             "d",

@@ -52,6 +52,7 @@ class Localizer:
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, device: str | torch.device = "cpu") -> Localizer:
+        device = resolve_device(device)  # a bad device name is the device's fault, not the file's
         model, cfg = load_model(path, map_location=str(device))
         return cls(model, cfg, device)
 
@@ -81,7 +82,12 @@ class Localizer:
         return self._rasters[key][1]
 
     def _check(self, name: str, a: np.ndarray, shape: tuple) -> np.ndarray:
-        a = np.asarray(a, dtype=np.float64)
+        try:
+            a = np.asarray(a, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise InputError(
+                f"{name} must be numbers of shape {list(shape)}, got {type(a).__name__} {a!r:.60}"
+            ) from None
         if a.shape[-len(shape) :] != shape or a.ndim not in (len(shape), len(shape) + 1):
             raise InputError(
                 f"{name} must be {list(shape)} or [B, {', '.join(map(str, shape))}], got {list(a.shape)}"
@@ -152,8 +158,10 @@ class Localizer:
                 raise InputError(f"expected {n} camera images per rig, got {len(images[i])}")
             rig = [np.asarray(img) for img in images[i]]
             for img in rig:
-                if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
-                    raise InputError(f"images must be HxWx3 uint8 RGB arrays, got {img.shape} {img.dtype}")
+                if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8 or min(img.shape[:2]) == 0:
+                    raise InputError(
+                        f"images must be non-empty HxWx3 uint8 RGB arrays, got {img.shape} {img.dtype}"
+                    )
                 if img.shape[0] < self.image_size[0] or img.shape[1] < self.image_size[1]:
                     warnings.warn(
                         f"image of {img.shape[1]}x{img.shape[0]} px is smaller than the network input "
@@ -261,6 +269,7 @@ class SequenceLocalizer:
         keyframe now complete: the one ``future`` keyframes back, and first the previous drive's
         pending ones when ``drive`` changes. ``flush`` after a drive's last keyframe returns the rest."""
         odo = self.localizer._check("odometry", odometry, (3,))
+        check_pose(odo, "odometry")  # a NaN would drop the keyframe out of the fusion unseen
         if len(odo) != 1 or len(self.localizer._check("prior", prior, (3,))) != 1:
             raise InputError("a sequence localizes one rig at a time: prior and odometry must be [3]")
         if key in self._priors:

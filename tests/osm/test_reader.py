@@ -144,6 +144,12 @@ def test_data_centred_frame_when_no_origin(small_files):
         (b"\x00\x01garbage" * 100, ".osm.pbf", "cannot read OSM data"),
         (None, ".osm.pbf", "cannot read OSM data"),  # truncated real extract
         (b"<osm><node id='1' lat='1' lon=", ".osm", "cannot read OSM data"),
+        (
+            b"<osm version='0.6'><node id='1' lat='abc' lon='24.9'/></osm>",
+            ".osm",
+            "wrong format for coordinate",
+        ),
+        (b"<osm version='0.6'><node id='1' lat='nan' lon='24.9'/></osm>", ".osm", "cannot read OSM data"),
         (b"", ".txt", "unsupported OSM file type"),
     ],
 )

@@ -228,7 +228,9 @@ def read_osm(
                     building_rings.append(polygons)
         bar.update(count % 10_000)
         bar.close()
-    except RuntimeError as exc:  # libosmium reports corrupt/truncated input as RuntimeError subclasses
+    except (RuntimeError, osmium.InvalidLocationError) as exc:
+        # libosmium reports corrupt or truncated input as RuntimeError subclasses, a coordinate that is
+        # no number (lat="abc", "nan") as InvalidLocationError.
         raise InputError(f"{path}: cannot read OSM data ({exc})") from None
     stats.dropped_incomplete_relations = len(expected_relations)
 

@@ -283,3 +283,18 @@ def test_an_image_of_another_size_than_its_table_says_is_refused(synth_root, tmp
         InputError, match=rf"{victim.name} is {w // 2}x{h // 2} px, its table .* of {w}x{h} px"
     ):
         ds[0]
+
+
+def test_a_split_naming_a_scene_the_tables_lack_is_refused(synth_root, tmp_path):
+    import json
+
+    root = tmp_path / "splits"
+    shutil.copytree(synth_root, root, ignore=shutil.ignore_patterns("cache", "samples"))
+    path = root / "holo" / "splits.json"
+    splits = json.loads(path.read_text())
+    splits["val"].append("scene-9999")
+    path.write_text(json.dumps(splits))
+    with pytest.raises(
+        InputError, match=r"splits\.json: split 'val' names scene\(s\) the tables lack: scene-9999"
+    ):
+        build_dataset(synth_config(root), "val", train=False)

@@ -140,6 +140,12 @@ class NuScenesAdapter:
     def frames(self, split: str) -> list[Frame]:
         wanted = set(self.split_scenes(split))
         nusc = self.nusc
+        if self.is_synthetic and (missing := wanted - {scene["name"] for scene in nusc.scene}):
+            # The official splits name every scene of trainval; holo's own split file names only its own.
+            raise InputError(
+                f"{self.dataroot / synth_layout.SPLITS}: split '{split}' names scene(s) the tables lack: "
+                f"{', '.join(sorted(missing)[:5])}"
+            )
         out: list[Frame] = []
         for scene in nusc.scene:
             if scene["name"] not in wanted:

@@ -298,3 +298,17 @@ def test_a_split_naming_a_scene_the_tables_lack_is_refused(synth_root, tmp_path)
         InputError, match=r"splits\.json: split 'val' names scene\(s\) the tables lack: scene-9999"
     ):
         build_dataset(synth_config(root), "val", train=False)
+
+
+def test_a_damaged_map_cache_is_rebuilt(synth_root, tmp_path):
+    """The cache is holo's own (its name carries the inputs' digest): a truncated file is built anew."""
+    root = tmp_path / "cached"
+    shutil.copytree(synth_root, root)
+    first = build_dataset(synth_config(root), "val", train=False)[0]
+    caches = sorted((root / "holo" / "cache").glob("*.npz"))
+    assert caches
+    for path in caches:
+        path.write_bytes(path.read_bytes()[:100])
+    again = build_dataset(synth_config(root), "val", train=False)[0]
+    torch.testing.assert_close(again["map"], first["map"])
+    assert all(path.stat().st_size > 100 for path in caches)

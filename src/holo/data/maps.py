@@ -122,9 +122,13 @@ class MapProvider:
             f"{len(lm.hd_drivable)}|v{CACHE_VERSION}".encode()
         ).hexdigest()[:12]
         path = self.cache_dir / f"{location}-{kind}-{mpp:g}-{digest}.npz"
+        raster = None
         if path.is_file():
-            raster = CityRaster.load(path)
-        else:
+            try:
+                raster = CityRaster.load(path)
+            except InputError as exc:  # holo's own file (its name carries the digest): build it anew
+                log.warning("rebuilding a damaged map cache: %s", exc)
+        if raster is None:
             log.info("building %s raster of %s at %g m/px -> %s", kind, location, mpp, path)
             if kind == "bev_hd":
                 if not lm.hd_drivable:

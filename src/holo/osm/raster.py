@@ -14,6 +14,7 @@ import json
 import math
 import os
 import warnings
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -392,7 +393,7 @@ class CityRaster:
             )
         except FileNotFoundError:
             raise InputError(f"{path}: no such map cache") from None
-        except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+        except (OSError, ValueError, KeyError, TypeError, AttributeError, zipfile.BadZipFile) as exc:
             raise InputError(f"{path}: not a holo map cache ({type(exc).__name__}: {exc})") from None
         if version != CACHE_VERSION:
             raise InputError(f"{path}: map cache version {version} is not {CACHE_VERSION}; rebuild it")

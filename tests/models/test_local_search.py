@@ -49,7 +49,8 @@ def test_iterations_find_the_true_pose_from_a_distant_prior():
     for i in range(6):
         _, step = ro(pyr, weights, pose, i)
         best = step.poses.gather(1, step.logits.argmax(1)[:, None, None].expand(-1, 1, 3))[:, 0]
-        pose = ro._mode_mean(step.logits, step.poses, step.spacing)
+        pose, mass = ro._mode_mean(step.logits, step.poses, step.spacing)
+        assert ((mass > 0) & (mass <= 1 + 1e-6)).all()
         errors.append((pose[:, :2] - TRUE[:, :2]).norm(dim=-1))
         assert best.shape == (3, 3)
     assert (errors[0] < 8.0).all()  # the first, coarse iteration lands within two of its steps
@@ -63,7 +64,7 @@ def test_the_returned_corners_encode_the_new_pose():
     pyr = oracle_pyramid(ro, TRUE)
     weights = torch.full((3, ro.centres.shape[0]), 1.0 / ro.centres.shape[0])
     corners, step = ro(pyr, weights, torch.zeros(3, 3), 0)
-    pose = ro._mode_mean(step.logits, step.poses, step.spacing)
+    pose, _ = ro._mode_mean(step.logits, step.poses, step.spacing)
     h = relative_pose_to_homography(SE2(pose), BEV, MAP)
     torch.testing.assert_close(corners, apply_homography(h, BEV.corners_px().expand(3, 4, 2)))
 
@@ -121,3 +122,22 @@ def test_search_readout_refuses_a_pose_head_and_an_even_yaw_count():
         LocalSearchReadout(BEV, MAP, BEV.scaled(4), MAP.scaled(4), 8, 4, 2, 6, 30.0, 8, 0.5, 0.1)
     with pytest.raises(ValueError, match="readout"):
         CorrelationEstimator(BEV, MAP, 8, corr_dim=8, encoder_width=8, readout="argmax")
+
+
+def test_the_winning_modes_mass_is_high_on_a_clear_peak_and_low_on_a_flat_volume():
+    ro = make_readout()
+    with torch.no_grad():
+        ro.log_temperature.fill_(math.log(200.0))
+    weights = torch.full((3, ro.centres.shape[0]), 1.0 / ro.centres.shape[0])
+    _, peaked = ro(oracle_pyramid(ro, TRUE), weights, torch.zeros(3, 3), 0)
+    flat = [torch.ones_like(c) for c in oracle_pyramid(ro, TRUE)]
+    _, uniform = ro(flat, weights, torch.zeros(3, 3), 0)
+    assert (peaked.mode_mass > 0.5).all() and (uniform.mode_mass < 0.05).all(), (
+        peaked.mode_mass,
+        uniform.mode_mass,
+    )
+    est = CorrelationEstimator(
+        BEV, MAP, feature_dim=8, corr_dim=8, encoder_width=8, iterations=2, decoder_width=8, readout="search"
+    )
+    out = est(torch.randn(2, 8, 128, 128), torch.randn(2, 8, 128, 128))
+    assert out["confidence"].shape == (2,) and ((out["confidence"] > 0) & (out["confidence"] <= 1)).all()

@@ -169,4 +169,8 @@ class CorrelationEstimator(nn.Module):
                 state = state_from_corners(corners, state, self.bev, self.map_grid)
                 states.append(state)
                 steps.append(step)
-        return stack_states(states, steps)
+        out = stack_states(states, steps)
+        # Where the first iteration (the widest window) put its mass decides the mode the later ones
+        # refine: its share in the winning mode is the estimate's confidence.
+        out["confidence"] = steps[0].mode_mass.detach()
+        return out

@@ -35,12 +35,14 @@ from holo.models.correlation import window_offsets
 
 
 class SearchStep(NamedTuple):
-    """One iteration's candidates: logits [B, K] and poses [B, K, 3] (tile frame), and the candidates'
-    spacing [B?, K, 2] (metres, radians) that sets the width of the loss' target around the truth."""
+    """One iteration's candidates: logits [B, K] and poses [B, K, 3] (tile frame), the candidates'
+    spacing [B?, K, 2] (metres, radians) that sets the width of the loss' target around the truth, and
+    the softmax mass [B] of the winning mode (the candidates the update averages)."""
 
     logits: torch.Tensor
     poses: torch.Tensor
     spacing: torch.Tensor
+    mode_mass: torch.Tensor
 
 
 class LocalSearchReadout(nn.Module):
@@ -133,10 +135,10 @@ class LocalSearchReadout(nn.Module):
         yaw_spacing = (2 * self.yaw_span * s / (k - 1)) if k > 1 else math.radians(1.0)
         lvl_step = (2.0 ** self.offset_level.float()) * step_m
         spacing = torch.stack([lvl_step, torch.full_like(lvl_step, yaw_spacing)], -1).repeat(k, 1)
-        new_pose = self._mode_mean(logits, cand, spacing)
+        new_pose, mass = self._mode_mean(logits, cand, spacing)
         h_new = relative_pose_to_homography(SE2(new_pose), self.bev, self.map_grid)
         corners = homography_to_corners(h_new, self.bev.corners_px(device=pose.device))
-        return corners, SearchStep(logits, cand, spacing)
+        return corners, SearchStep(logits, cand, spacing, mass)
 
     def _lookup(self, pyramid: list[torch.Tensor], x: torch.Tensor, s: float) -> torch.Tensor:
         """Window samples of every level around [B, K, n, 2] level-0 coordinates, offsets scaled by s."""
@@ -155,8 +157,11 @@ class LocalSearchReadout(nn.Module):
         return torch.cat(out, -1).permute(0, 2, 1, 3)
 
     @staticmethod
-    def _mode_mean(logits: torch.Tensor, cand: torch.Tensor, spacing: torch.Tensor) -> torch.Tensor:
-        """Probability-weighted mean pose of the candidates within 1.5 spacings of the best one."""
+    def _mode_mean(
+        logits: torch.Tensor, cand: torch.Tensor, spacing: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Probability-weighted mean pose [B, 3] of the candidates within 1.5 spacings of the best one,
+        and their share [B] of the whole softmax."""
         best = logits.argmax(1)
         idx = best[:, None, None].expand(-1, 1, 3)
         top = cand.gather(1, idx)  # [B, 1, 3]
@@ -166,4 +171,5 @@ class LocalSearchReadout(nn.Module):
         d_yaw = (cand[..., 2] - top[..., 2]).abs()
         near = (d_xy <= 1.5 * top_sp[..., 0]) & (d_yaw <= 1.5 * top_sp[..., 1])
         p = torch.softmax(logits.masked_fill(~near, float("-inf")), 1)
-        return (p[..., None] * cand).sum(1)
+        mass = (torch.softmax(logits, 1) * near).sum(1)
+        return (p[..., None] * cand).sum(1), mass

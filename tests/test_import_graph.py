@@ -73,3 +73,20 @@ def test_no_cycle_either_through_type_checking_imports():
 
 def test_the_cycle_finder_finds_one():
     assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
+
+
+def test_parsing_the_command_line_loads_no_heavy_library():
+    """``holo --help`` and every sub-command's help answer at once: torch, Lightning, OpenCV, shapely
+    and the OSM readers load when a command runs, not to parse its arguments."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from holo.cli.main import build_parser\n"
+        "build_parser()\n"
+        "heavy = ('torch', 'lightning', 'cv2', 'shapely', 'osmium', 'matplotlib', 'holo.osm.reader')\n"
+        "print(sorted(m for m in heavy if m in sys.modules))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]", out.stdout

@@ -13,8 +13,6 @@ import argparse
 from pathlib import Path
 
 from holo.cli.args import count
-from holo.config import apply_overrides
-from holo.files import atomic_path
 
 
 def _fit(args: argparse.Namespace) -> int:
@@ -23,10 +21,11 @@ def _fit(args: argparse.Namespace) -> int:
     from torch.utils.data import DataLoader
     from tqdm import tqdm
 
-    from holo.config import grids
+    from holo.config import apply_overrides, grids
     from holo.data.datamodule import build_dataset
     from holo.data.dataset import collate
     from holo.errors import InputError
+    from holo.files import atomic_path
     from holo.inference import checkpoint_config, load_model, read_checkpoint
     from holo.models.template import build_template, class_models_config
 

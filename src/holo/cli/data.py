@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import argparse
 
-from holo.config import grids, load_config
-from holo.data.datamodule import build_dataset
 from holo.errors import InputError
 
 
 def show(args: argparse.Namespace) -> int:
+    from holo.config import grids, load_config
+    from holo.data.datamodule import build_dataset
+
     cfg = load_config(args.config, args.overrides)
     ds = build_dataset(cfg, args.split, train=args.train)
     if not 0 <= args.index < len(ds):

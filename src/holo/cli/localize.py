@@ -5,13 +5,13 @@ from __future__ import annotations
 import argparse
 import math
 
-import torch
-from omegaconf import OmegaConf
-
 from holo.errors import InputError
 
 
 def _localize(args: argparse.Namespace) -> int:
+    import torch
+    from omegaconf import OmegaConf
+
     from holo.config import grids
     from holo.data.datamodule import build_dataset
     from holo.data.dataset import collate

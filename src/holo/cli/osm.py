@@ -5,15 +5,16 @@ from __future__ import annotations
 import argparse
 import math
 from pathlib import Path
-
-import cv2
-import numpy as np
+from typing import TYPE_CHECKING
 
 from holo.cli.args import count, positive
 from holo.errors import InputError
-from holo.geometry import GridSpec
-from holo.osm import CLASSES, DEFAULT_ROAD_CLASSES, CityRaster, rasterize_tile, read_osm, resolve_origin
-from holo.osm.raster import atomic_write
+from holo.osm.classes import CLASSES, DEFAULT_ROAD_CLASSES
+
+if TYPE_CHECKING:  # the readers, numpy and OpenCV load when a command runs, not to parse its arguments
+    import numpy as np
+
+    from holo.geometry import GridSpec
 
 #: PNG colours (RGB) of the classes, drawn in this order over a white background.
 _COLOURS = {"building": (160, 160, 160), "road": (200, 40, 40)}
@@ -34,6 +35,8 @@ def _names(text: str) -> tuple[str, ...]:
 
 
 def _read(args: argparse.Namespace):
+    from holo.osm import read_osm, resolve_origin
+
     alignment = None if args.origin is None else resolve_origin(args.origin)
     if args.offset_m is not None:
         if alignment is None:
@@ -45,6 +48,8 @@ def _read(args: argparse.Namespace):
 
 
 def _info(args: argparse.Namespace) -> int:
+    import numpy as np
+
     osm = _read(args)
     st = osm.stats
     a = osm.alignment
@@ -77,6 +82,8 @@ def _info(args: argparse.Namespace) -> int:
 
 
 def _grid(args: argparse.Namespace) -> GridSpec:
+    from holo.geometry import GridSpec
+
     try:
         return GridSpec.from_extent(args.size_m, args.size_m, args.mpp)
     except ValueError as exc:
@@ -84,6 +91,9 @@ def _grid(args: argparse.Namespace) -> GridSpec:
 
 
 def _png(tile: np.ndarray, classes: tuple[str, ...]) -> bytes:
+    import cv2
+    import numpy as np
+
     rgb = np.full((*tile.shape[1:], 3), 255, np.uint8)
     for name in ("building", "road"):
         if name in classes:
@@ -95,6 +105,11 @@ def _png(tile: np.ndarray, classes: tuple[str, ...]) -> bytes:
 
 
 def _rasterize(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from holo.files import atomic_write
+    from holo.osm import rasterize_tile
+
     out = Path(args.out)
     if out.suffix.lower() not in (".npy", ".png"):
         raise InputError(f"--out {out}: expected a .npy or .png file name")
@@ -118,6 +133,8 @@ def _rasterize(args: argparse.Namespace) -> int:
 
 
 def _cache(args: argparse.Namespace) -> int:
+    from holo.osm import CityRaster
+
     osm = _read(args)
     raster = CityRaster.build(osm, args.mpp, args.road_width_m, classes=_names(args.classes))
     raster.save(args.out)

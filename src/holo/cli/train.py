@@ -6,10 +6,10 @@ import argparse
 from pathlib import Path
 
 from holo.cli.args import count, positive
-from holo.config import apply_overrides, load_config
 
 
 def _train(args: argparse.Namespace) -> int:
+    from holo.config import load_config
     from holo.train.trainer import train
 
     cfg = load_config(args.config, args.overrides)
@@ -25,6 +25,7 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _eval(args: argparse.Namespace) -> int:
+    from holo.config import apply_overrides, load_config
     from holo.errors import InputError
     from holo.inference import checkpoint_config
     from holo.train.evaluate import evaluate, report_text, write_json

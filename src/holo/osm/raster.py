@@ -27,14 +27,13 @@ from tqdm import tqdm
 from holo.errors import InputError
 from holo.files import atomic_write
 from holo.geometry import GridSpec
+from holo.osm.classes import CLASSES
 from holo.osm.index import MapIndex, tile_footprint
 from holo.osm.reader import OSMMap
 
 #: Largest city raster built in memory (all classes, uint8).
 MAX_RASTER_BYTES = 4 * 2**30
 
-#: Classes a tile can hold, in their default channel order (the map input of HOLO: roads, buildings).
-CLASSES: tuple[str, ...] = ("road", "building")
 
 #: Fractional bits of the fixed-point coordinates handed to cv2 (1/16 px).
 SHIFT = 4

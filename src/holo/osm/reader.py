@@ -23,25 +23,9 @@ from tqdm import tqdm
 
 from holo.errors import InputError
 from holo.osm.align import Alignment, resolve_origin
+from holo.osm.classes import DEFAULT_ROAD_CLASSES
 from holo.osm.index import MapIndex
 from holo.osm.types import Building, Road
-
-#: Drivable ``highway`` classes kept by HOLO (authors' list, with the missing comma of their
-#: ``'tertiary_link' 'living_street'`` fixed).
-DEFAULT_ROAD_CLASSES: tuple[str, ...] = (
-    "trunk",
-    "trunk_link",
-    "primary",
-    "primary_link",
-    "secondary",
-    "secondary_link",
-    "tertiary",
-    "tertiary_link",
-    "unclassified",
-    "residential",
-    "living_street",
-    "road",
-)
 
 #: Refuse alignments whose origin lies farther than this from every element (a wrong city, swapped lat/lon).
 MAX_ORIGIN_DISTANCE_M = 50_000.0

@@ -285,7 +285,8 @@ def report_text(report: dict, name: str | None = None) -> str:
     if "by_along_heading_change_pct" in report:
         lines += ["", _CHANGE_TITLE]
         bands = report["by_along_heading_change_pct"].items()
-        lines.append(format_table({f"{band} % (n {r['n']})": r for band, r in bands}))
+        # An empty band has no recall to print (the JSON keeps it, with n = 0).
+        lines.append(format_table({f"{band} % (n {r['n']})": r for band, r in bands if r["n"]}))
     return "\n".join(lines)
 
 

@@ -25,3 +25,8 @@ def test_localize_prints_errors_and_writes_the_figure(camera_checkpoint, synth_r
     assert out.stat().st_size > 20_000
     assert main(["localize", "--checkpoint", str(ckpt), "--data", str(synth_root), "--sample", "nope"]) == 1
     assert "neither a sample token" in capsys.readouterr().err
+
+
+def test_localize_defaults_to_the_shipped_model(synth_root, capsys):
+    assert main(["localize", "--data", str(synth_root), "--sample", "0"]) == 0
+    assert "camera BEV + exhaustive search" in capsys.readouterr().out

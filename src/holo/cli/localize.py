@@ -19,7 +19,9 @@ def _localize(args: argparse.Namespace) -> int:
     from holo.metrics import pose_errors
     from holo.viz.localization import localization_figure
 
-    model, cfg = load_model(args.checkpoint)
+    from holo.assets import shipped_checkpoint
+
+    model, cfg = load_model(args.checkpoint or shipped_checkpoint())
     OmegaConf.update(cfg, "data.dataroot", args.data)
     OmegaConf.update(cfg, "data.cache_dir", None)
     if args.version:
@@ -64,7 +66,7 @@ def _localize(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("localize", help="localize one sample of a dataset and draw it")
-    p.add_argument("--checkpoint", required=True, help="trained checkpoint")
+    p.add_argument("--checkpoint", help="trained checkpoint (default: the one shipped with holo)")
     p.add_argument("--data", required=True, help="a nuScenes(-format) dataroot")
     p.add_argument("--version", help="table version (default: the checkpoint's)")
     p.add_argument("--sample", required=True, help="sample token or index in the split")

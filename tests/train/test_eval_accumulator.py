@@ -94,7 +94,9 @@ def test_report_splits_the_final_estimate_by_how_much_the_true_bev_changes_along
     assert bands["10-"]["n"] == 1 and bands["10-"]["ape_m"] == pytest.approx(6.0)
     text = report_text(acc.report())
     assert "5 m shift along the heading" in text and "10- % (n 1)" in text
-    assert "1-2 % (n 0)" not in text and "nan" not in text.split("5 m shift along the heading")[1]  # empty bands
+    assert (
+        "1-2 % (n 0)" not in text and "nan" not in text.split("5 m shift along the heading")[1]
+    )  # empty bands
 
 
 def test_report_says_how_the_posterior_spread_matches_the_errors():

@@ -12,14 +12,13 @@ def _localize(args: argparse.Namespace) -> int:
     import torch
     from omegaconf import OmegaConf
 
+    from holo.assets import shipped_checkpoint
     from holo.config import grids
     from holo.data.datamodule import build_dataset
     from holo.data.dataset import collate
     from holo.inference import load_model, world_poses
     from holo.metrics import pose_errors
     from holo.viz.localization import localization_figure
-
-    from holo.assets import shipped_checkpoint
 
     model, cfg = load_model(args.checkpoint or shipped_checkpoint())
     OmegaConf.update(cfg, "data.dataroot", args.data)

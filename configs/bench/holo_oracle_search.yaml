@@ -9,4 +9,3 @@ model:
     readout: search
 loss:
   translation_norm: euclidean
-  lambda_readout: 100.0

@@ -9,7 +9,6 @@ model:
     readout: search
 loss:
   translation_norm: euclidean
-  lambda_readout: 100.0
 train:
   init_checkpoint: src/holo/assets/holo_synth_helsinki.ckpt
   init_modules: [bev]

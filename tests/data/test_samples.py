@@ -303,7 +303,7 @@ def test_a_split_naming_a_scene_the_tables_lack_is_refused(synth_root, tmp_path)
 def test_a_damaged_map_cache_is_rebuilt(synth_root, tmp_path):
     """The cache is holo's own (its name carries the inputs' digest): a truncated file is built anew."""
     root = tmp_path / "cached"
-    shutil.copytree(synth_root, root)
+    shutil.copytree(synth_root, root, ignore=shutil.ignore_patterns("cache"))
     first = build_dataset(synth_config(root), "val", train=False)[0]
     caches = sorted((root / "holo" / "cache").glob("*.npz"))
     assert caches

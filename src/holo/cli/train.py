@@ -54,7 +54,7 @@ def _eval(args: argparse.Namespace) -> int:
     report = evaluate(
         cfg, args.checkpoint, split=args.split, num_workers=args.workers, device=args.device, limit=args.limit
     )
-    print(report_text(report, name=name))
+    print(report_text(report, name=f"{name}: {report['model']}"))
     if args.json:
         write_json(report, args.json)
         print(f"json: {args.json}")

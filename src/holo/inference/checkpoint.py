@@ -50,6 +50,13 @@ def load_model(
     data settings. No Lightning: this is all inference needs."""
     path = Path(path)
     ckpt, saved = read_checkpoint(path, map_location)
+    # The pose decoder's depth follows the BEV grid in pixels: another grid is another set of weights.
+    grid_hint = (
+        " (the pose decoder's depth follows the BEV grid size in pixels: train a model for this grid, e.g. "
+        "holo train CONFIG grid.bev.mpp=...)"
+        if cfg is not None and OmegaConf.to_container(cfg.grid) != OmegaConf.to_container(saved.grid)
+        else ""
+    )
     if cfg is not None:
         a = _flatten({s: OmegaConf.to_container(saved[s]) for s in ARCH_SECTIONS if s in saved})
         # A value that follows a data setting (an interpolation) is the checkpoint's: its model is built
@@ -87,7 +94,7 @@ def load_model(
         what += (
             [f"holds {len(extra)} weight(s) this model has no place for, e.g. {extra[0]}"] if extra else []
         )
-        raise InputError(f"checkpoint {path} {' and '.join(what)}")
+        raise InputError(f"checkpoint {path} {' and '.join(what)}{grid_hint}")
     try:
         model.load_state_dict({k: v.float() if v.dtype == torch.float16 else v for k, v in state.items()})
     except RuntimeError as exc:

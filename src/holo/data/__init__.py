@@ -5,7 +5,7 @@ The names below load on first use, so that ``holo.data.batch`` (imported by the 
 in the OSM and dataset stack.
 """
 
-from importlib import import_module
+from holo.lazy import lazy_exports
 
 _EXPORTS = {
     "AugmentConfig": "holo.data.augment",
@@ -23,7 +23,4 @@ _EXPORTS = {
 __all__ = sorted(_EXPORTS)
 
 
-def __getattr__(name: str):
-    if name in _EXPORTS:
-        return getattr(import_module(_EXPORTS[name]), name)
-    raise AttributeError(f"module 'holo.data' has no attribute {name!r}")
+__getattr__ = lazy_exports(__name__, _EXPORTS)

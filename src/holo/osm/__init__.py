@@ -4,31 +4,28 @@ The names below are imported from their modules on first use, so that ``holo.osm
 command line's help needs) loads without the readers, shapely or OpenCV.
 """
 
-from importlib import import_module
+from holo.lazy import lazy_exports
 
 _WHERE = {
-    "KNOWN_ORIGINS": "align",
-    "Alignment": "align",
-    "resolve_origin": "align",
-    "MapIndex": "index",
-    "tile_footprint": "index",
-    "CLASSES": "classes",
-    "DEFAULT_ROAD_CLASSES": "classes",
-    "CityRaster": "raster",
-    "OutsideMapWarning": "raster",
-    "rasterize_tile": "raster",
-    "world_to_tile_px": "raster",
-    "OSMMap": "reader",
-    "OSMStats": "reader",
-    "read_osm": "reader",
-    "Building": "types",
-    "Road": "types",
+    "KNOWN_ORIGINS": "holo.osm.align",
+    "Alignment": "holo.osm.align",
+    "resolve_origin": "holo.osm.align",
+    "MapIndex": "holo.osm.index",
+    "tile_footprint": "holo.osm.index",
+    "CLASSES": "holo.osm.classes",
+    "DEFAULT_ROAD_CLASSES": "holo.osm.classes",
+    "CityRaster": "holo.osm.raster",
+    "OutsideMapWarning": "holo.osm.raster",
+    "rasterize_tile": "holo.osm.raster",
+    "world_to_tile_px": "holo.osm.raster",
+    "OSMMap": "holo.osm.reader",
+    "OSMStats": "holo.osm.reader",
+    "read_osm": "holo.osm.reader",
+    "Building": "holo.osm.types",
+    "Road": "holo.osm.types",
 }
 
 __all__ = sorted(_WHERE)
 
 
-def __getattr__(name: str):
-    if name in _WHERE:
-        return getattr(import_module(f"holo.osm.{_WHERE[name]}"), name)
-    raise AttributeError(f"module 'holo.osm' has no attribute {name!r}")
+__getattr__ = lazy_exports(__name__, _WHERE)

@@ -17,6 +17,8 @@ FORMATS = ("nuscenes", "av2")
 DEFAULT_RESOLUTION = {"nuscenes": (800, 450), "av2": (512, 388)}
 #: What rendering imports beyond holo's core dependencies: the optional extra ``holo[synth]``.
 SYNTH_MODULES = ("trimesh", "embreex", "networkx")
+#: ``holo.synth.procedural.PRESETS``' names, here so that ``--help`` imports no geometry library.
+PRESET_NAMES = ("dense", "us-grid", "suburb", "industrial")
 
 
 def require_synth() -> None:
@@ -56,6 +58,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--osm", help="OSM extract (.osm, .osm.bz2, .osm.pbf)")
     src.add_argument("--procedural", action="store_true", help="generate a procedural city instead")
+    p.add_argument(
+        "--preset",
+        choices=PRESET_NAMES,
+        default="dense",
+        help="--procedural: the kind of city (dense: a European centre, the default; us-grid: long "
+        "blocks of detached houses; suburb; industrial)",
+    )
     p.add_argument("--out", required=True, help="output dataroot (must not exist unless --overwrite)")
     p.add_argument("--scenes", type=count(1), default=4, help="number of scenes (default 4)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
@@ -129,6 +138,7 @@ def run(args: argparse.Namespace) -> int:
 
     require_synth()
     from holo.synth.generate import SynthConfig, generate
+    from holo.synth.procedural import PRESETS
     from holo.synth.sdmap import ErrorModel
     from holo.synth.sources import from_osm, procedural
     from holo.synth.trajectory import DriveConfig
@@ -172,7 +182,13 @@ def run(args: argparse.Namespace) -> int:
             "(--scenes 2 or more for both)",
             file=sys.stderr,
         )
-    source = procedural(args.seed) if args.procedural else from_osm(args.osm, args.seed)
+    if args.preset != "dense" and not args.procedural:
+        raise InputError("--preset chooses a procedural city: it needs --procedural")
+    source = (
+        procedural(args.seed, PRESETS[args.preset], name=args.preset)
+        if args.procedural
+        else from_osm(args.osm, args.seed)
+    )
     # SIGTERM unwinds like Ctrl-C, so the staging folder of an interrupted run is removed.
     previous = signal.signal(signal.SIGTERM, _terminate)
     try:

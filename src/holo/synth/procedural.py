@@ -1,29 +1,119 @@
-"""Procedural worlds: a jittered grid road network with building blocks, as OSM-like elements."""
+"""Procedural worlds as OSM-like elements: a jittered grid of streets with building lots, in presets
+for kinds of city that look unlike each other from a car.
+
+- ``dense`` (the default): short blocks of attached multi-storey buildings close to the street, a
+  European centre like the synthetic Helsinki the shipped model trained on.
+- ``us-grid``: long straight blocks (about 200 x 90 m), wide streets, two rows of detached one- and
+  two-storey houses set back behind front yards; block after block looks alike.
+- ``suburb``: winding streets with many missing links (dead ends), detached houses on wide lots, many
+  lots empty.
+- ``industrial``: large blocks of a few big, low halls far apart, four-lane arterials.
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import networkx as nx
 import numpy as np
 import shapely
 
 from holo.osm.types import Building, Road
+from holo.synth.world import WorldConfig, road_width
 
 
 @dataclass(frozen=True)
 class ProceduralConfig:
-    """Layout of a procedural city (metres)."""
+    """Layout of a procedural city (metres; a (low, high) pair is a uniform range)."""
 
-    blocks: tuple[int, int] = (5, 5)
-    block_size: tuple[float, float] = (70.0, 130.0)
-    jitter: float = 6.0
-    drop_fraction: float = 0.12
-    arterial_every: int = 3
+    blocks: tuple[int, int] = (5, 5)  # blocks along east, north
+    block_size: tuple[float, float] = (70.0, 130.0)  # east-west block length
+    block_size_north: tuple[float, float] | None = None  # north-south length (None: block_size)
+    jitter: float = 6.0  # junction displacement; half of it bends each street
+    drop_fraction: float = 0.12  # streets removed (the network stays connected)
+    arterial_every: int = 3  # every n-th street line is a secondary road
+    arterial_lanes: int = 4  # lanes of half of the arterials (the others: the class default)
+    street_width: float | None = None  # carriageway of the residential streets (None: class default)
     lot_size: tuple[float, float] = (14.0, 30.0)
-    setback: float = 5.5
+    lot_rows: int | None = None  # lots across a block's short side (None: from lot_size)
+    lot_gap: tuple[float, float] = (0.0, 2.5)  # gap between a building and its lot's edge
+    house_depth: float | None = None  # building depth across the block (None: the whole lot)
+    setback: float = 5.5  # block edge behind the road's centreline, beyond 6 m of carriageway
     empty_lot_fraction: float = 0.15
+    levels: tuple[int, int] = (2, 8)  # storeys, inclusive
+    storey_m: float = 3.0
+    street_clearance: float = 0.0  # no building within this of a carriageway (a bent street's too)
     margin: float = 60.0
+
+    def __post_init__(self) -> None:
+        pairs = {"block_size": self.block_size, "lot_size": self.lot_size, "lot_gap": self.lot_gap}
+        if self.block_size_north is not None:
+            pairs["block_size_north"] = self.block_size_north
+        for name, (lo, hi) in pairs.items():
+            if not 0 <= lo <= hi:
+                raise ValueError(f"procedural {name} must be 0 <= low <= high, got {(lo, hi)}")
+        if min(self.blocks) < 1 or not 1 <= self.levels[0] <= self.levels[1]:
+            raise ValueError(f"procedural blocks and levels must be >= 1, got {self.blocks}, {self.levels}")
+
+
+#: The named kinds of city (``holo synth --procedural --preset NAME``).
+PRESETS: dict[str, ProceduralConfig] = {
+    "dense": ProceduralConfig(),
+    "us-grid": ProceduralConfig(
+        blocks=(3, 5),
+        block_size=(190.0, 230.0),
+        block_size_north=(80.0, 100.0),
+        jitter=1.0,
+        drop_fraction=0.03,
+        arterial_every=4,
+        street_width=11.0,
+        lot_size=(16.0, 22.0),
+        lot_rows=2,
+        lot_gap=(2.5, 4.5),
+        house_depth=13.0,
+        setback=8.0,
+        empty_lot_fraction=0.12,
+        levels=(1, 2),
+        street_clearance=2.5,
+    ),
+    "suburb": ProceduralConfig(
+        blocks=(5, 5),
+        block_size=(90.0, 160.0),
+        jitter=18.0,
+        drop_fraction=0.3,
+        arterial_every=5,
+        street_width=7.5,
+        lot_size=(22.0, 32.0),
+        lot_rows=2,
+        lot_gap=(3.0, 6.0),
+        house_depth=12.0,
+        setback=7.0,
+        empty_lot_fraction=0.35,
+        levels=(1, 2),
+        street_clearance=2.5,
+    ),
+    "industrial": ProceduralConfig(
+        blocks=(3, 3),
+        block_size=(160.0, 260.0),
+        jitter=3.0,
+        drop_fraction=0.05,
+        arterial_every=2,
+        lot_size=(45.0, 90.0),
+        lot_gap=(6.0, 14.0),
+        setback=12.0,
+        empty_lot_fraction=0.3,
+        levels=(2, 3),
+        storey_m=4.0,
+        street_clearance=2.5,
+    ),
+}
+
+
+def preset(name: str, **overrides: object) -> ProceduralConfig:
+    """The preset ``name`` with fields replaced by ``overrides``."""
+    if name not in PRESETS:
+        raise ValueError(f"unknown procedural preset {name!r}, expected one of {sorted(PRESETS)}")
+    return replace(PRESETS[name], **overrides)
 
 
 def procedural_city(seed: int, cfg: ProceduralConfig | None = None) -> tuple[list[Road], list[Building]]:
@@ -32,7 +122,7 @@ def procedural_city(seed: int, cfg: ProceduralConfig | None = None) -> tuple[lis
     rng = np.random.default_rng(seed)
     nx_, ny_ = cfg.blocks[0] + 1, cfg.blocks[1] + 1
     xs = np.concatenate([[0.0], np.cumsum(rng.uniform(*cfg.block_size, nx_ - 1))])
-    ys = np.concatenate([[0.0], np.cumsum(rng.uniform(*cfg.block_size, ny_ - 1))])
+    ys = np.concatenate([[0.0], np.cumsum(rng.uniform(*(cfg.block_size_north or cfg.block_size), ny_ - 1))])
     # The city starts ``margin`` metres north-east of the origin, so its frame has no negative coordinates
     # (nuScenes map frames and basemaps assume that).
     xs, ys = xs + cfg.margin, ys + cfg.margin
@@ -67,12 +157,20 @@ def procedural_city(seed: int, cfg: ProceduralConfig | None = None) -> tuple[lis
                 osm_id=k + 1,
                 highway="secondary" if arterial else "residential",
                 coords=coords,
-                lanes=4 if arterial and rng.random() < 0.5 else None,
+                lanes=cfg.arterial_lanes if arterial and rng.random() < 0.5 else None,
+                width=None if arterial else cfg.street_width,
                 oneway=bool(not arterial and rng.random() < 0.15),
                 tags={"name": f"Street {line_id}"},
             )
         )
 
+    # Streets bend through displaced midpoints, blocks do not: keep the buildings off the carriageway
+    # (its width as the world builder will give it) and its clearance.
+    wcfg = WorldConfig()
+    keep_out = shapely.union_all(
+        [r.line.buffer(road_width(r, wcfg) / 2 + cfg.street_clearance) for r in roads]
+    )
+    shapely.prepare(keep_out)
     buildings = []
     bid = 1
     for i in range(nx_ - 1):
@@ -81,22 +179,44 @@ def procedural_city(seed: int, cfg: ProceduralConfig | None = None) -> tuple[lis
             block = quad.buffer(-cfg.setback - 6.0, join_style="mitre")
             if block.is_empty or block.area < 200:
                 continue
-            x0, y0, x1, y1 = block.bounds
-            nlx = max(1, round((x1 - x0) / rng.uniform(*cfg.lot_size)))
-            nly = max(1, round((y1 - y0) / rng.uniform(*cfg.lot_size)))
-            lx, ly = np.linspace(x0, x1, nlx + 1), np.linspace(y0, y1, nly + 1)
-            for a in range(nlx):
-                for b in range(nly):
-                    if rng.random() < cfg.empty_lot_fraction:
-                        continue
-                    gap = rng.uniform(0.0, 2.5, 4)
-                    lot = shapely.box(lx[a] + gap[0], ly[b] + gap[1], lx[a + 1] - gap[2], ly[b + 1] - gap[3])
-                    fp = shapely.intersection(lot, block)
-                    if fp.geom_type != "Polygon" or fp.area < 30:
-                        continue
-                    levels = int(rng.integers(2, 9))
-                    buildings.append(
-                        Building(bid, fp, 3.0 * levels, {"building": "yes", "building:levels": str(levels)})
-                    )
-                    bid += 1
+            for fp, levels in _block_buildings(block, cfg, rng):
+                if keep_out.intersects(fp):
+                    continue
+                tags = {"building": "yes", "building:levels": str(levels)}
+                buildings.append(Building(bid, fp, cfg.storey_m * levels, tags))
+                bid += 1
     return roads, buildings
+
+
+def _block_buildings(
+    block: shapely.Polygon, cfg: ProceduralConfig, rng: np.random.Generator
+) -> list[tuple[shapely.Polygon, int]]:
+    """(footprint, storeys) of one block: its bounding box cut into lots, a building on most of them."""
+    x0, y0, x1, y1 = block.bounds
+    long_x = (x1 - x0) >= (y1 - y0)
+    if cfg.lot_rows is None:
+        nlx = max(1, round((x1 - x0) / rng.uniform(*cfg.lot_size)))
+        nly = max(1, round((y1 - y0) / rng.uniform(*cfg.lot_size)))
+    else:
+        n_long = max(1, round(max(x1 - x0, y1 - y0) / rng.uniform(*cfg.lot_size)))
+        nlx, nly = (n_long, cfg.lot_rows) if long_x else (cfg.lot_rows, n_long)
+    lx, ly = np.linspace(x0, x1, nlx + 1), np.linspace(y0, y1, nly + 1)
+    out = []
+    for a in range(nlx):
+        for b in range(nly):
+            if rng.random() < cfg.empty_lot_fraction:
+                continue
+            gap = rng.uniform(*cfg.lot_gap, 4)
+            bx0, by0, bx1, by1 = lx[a] + gap[0], ly[b] + gap[1], lx[a + 1] - gap[2], ly[b + 1] - gap[3]
+            if cfg.house_depth is not None:
+                # A house faces the street on its lot's outer side and leaves the back yard empty.
+                d = cfg.house_depth
+                if long_x:
+                    by0, by1 = (by0, min(by1, by0 + d)) if b == 0 else (max(by0, by1 - d), by1)
+                else:
+                    bx0, bx1 = (bx0, min(bx1, bx0 + d)) if a == 0 else (max(bx0, bx1 - d), bx1)
+            fp = shapely.intersection(shapely.box(bx0, by0, bx1, by1), block)
+            if fp.geom_type != "Polygon" or fp.area < 30:
+                continue
+            out.append((fp, int(rng.integers(cfg.levels[0], cfg.levels[1] + 1))))
+    return out

@@ -52,16 +52,21 @@ def from_osm(path: str | Path, seed: int, cfg: WorldConfig | None = None) -> Sou
 
 
 def procedural(
-    seed: int, cfg: ProceduralConfig | None = None, world_cfg: WorldConfig | None = None
+    seed: int,
+    cfg: ProceduralConfig | None = None,
+    world_cfg: WorldConfig | None = None,
+    name: str | None = None,
 ) -> Source:
-    """A procedural city (jittered grid of streets and building lots)."""
+    """A procedural city (jittered grid of streets and building lots); ``name``: its preset's."""
     cfg = cfg or ProceduralConfig()
     roads, buildings = procedural_city(seed, cfg)
     world = build_world(roads, buildings, seed, world_cfg)
     info = {
         "source": "procedural",
+        "preset": name,
         "config": asdict(cfg),
         "roads": len(world.roads),
         "buildings": len(world.buildings),
     }
-    return Source(world, PROCEDURAL_ORIGIN, f"procedural-{seed}", info)
+    location = f"procedural-{seed}" if name in (None, "dense") else f"procedural-{name}-{seed}"
+    return Source(world, PROCEDURAL_ORIGIN, location, info)

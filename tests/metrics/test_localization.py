@@ -81,3 +81,16 @@ def test_stratified_puts_each_sample_in_the_band_of_its_key():
     assert bands["10-"]["ape_m"] == pytest.approx(0.0)
     with pytest.raises(ValueError, match="3 keys for 4 samples"):
         stratified(m, np.zeros(3), (0.0, math.inf))
+
+
+def test_a_drive_is_localized_from_the_keyframe_after_its_last_miss():
+    from holo.metrics import drive_summary, localized_from
+
+    assert localized_from(np.array([5.0, 0.5, 3.0, 1.0, 1.9])) == 3
+    assert localized_from(np.array([0.1, 0.2])) == 0
+    assert localized_from(np.array([0.1, 2.0])) is None  # 2.0 is not within 2 m (recalls are strict)
+    assert localized_from(np.array([0.1, np.nan])) is None
+    s = drive_summary(["a", "b", "a", "b", "a"], np.array([0, 0, 2, 1, 1]), np.array([9, 9, 0.5, 9, 0.1]))
+    # Drive a in time order: 9, 0.1, 0.5 -> localized from keyframe 1; drive b never.
+    assert s["localized_from"] == {"a": 1, "b": None}
+    assert s["localized_pct"] == 50.0 and s["median_keyframes"] == 1.0 and s["n"] == 2

@@ -33,6 +33,15 @@ def test_sequence_eval_reports_fused_and_single_keyframe_numbers(synth_root, tmp
     # The first keyframe of the drive has no past: its fused estimate is its own.
     # (the same candidate, refined on the posterior instead of the scores: equal up to rounding)
     assert fused["samples"]["position_m"][0] == pytest.approx(alone["samples"]["position_m"][0], abs=1e-4)
+    # Split by how much drive came before: the bands count every keyframe once, and each drive's
+    # first keyframe (nothing before it) is in the first band.
+    bands = fused["by_keyframes_before"]
+    assert sum(b["n"] for b in bands.values()) == fused["n"]
+    assert bands["0-1"]["n"] == len(set(fused["samples"]["scene"])) == fused["drives"]["n"]
+    assert "Final estimate by the keyframes before it in its drive" in text and "drives localized" in text
+    before, scene = fused["samples"]["keyframes_before"], fused["samples"]["scene"]
+    pairs = zip(before[:-1], before[1:], scene[:-1], scene[1:], strict=True)
+    assert all(b == (b0 + 1 if s == s0 else 0) for b0, b, s0, s in pairs)
 
 
 def test_sequence_fuses_the_learned_matchers_log_volume(synth_root, tmp_path):

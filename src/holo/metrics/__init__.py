@@ -3,12 +3,15 @@
 from holo.metrics.compare import paired_difference, scene_bootstrap
 from holo.metrics.localization import (
     CHANGE_BANDS_PCT,
+    DRIVE_BANDS,
     THRESHOLDS_DEG,
     THRESHOLDS_M,
     LocalizationMetrics,
     PoseErrors,
     band_names,
+    drive_summary,
     format_table,
+    localized_from,
     markdown_table,
     pose_errors,
     recall,
@@ -25,6 +28,7 @@ from holo.metrics.segmentation import (
 __all__ = [
     "ALONG_HEADING_SHIFT_M",
     "CHANGE_BANDS_PCT",
+    "DRIVE_BANDS",
     "RANGE_BANDS_M",
     "THRESHOLDS_DEG",
     "THRESHOLDS_M",
@@ -34,7 +38,9 @@ __all__ = [
     "RangeIoU",
     "along_heading_change",
     "band_names",
+    "drive_summary",
     "format_table",
+    "localized_from",
     "markdown_table",
     "paired_difference",
     "pose_errors",

@@ -20,6 +20,9 @@ THRESHOLDS_DEG: tuple[float, ...] = (1.0, 2.0, 5.0, 10.0)
 #: Bands of ``along_heading_change`` (percent of the true BEV's pixels) by which ``holo eval`` splits its
 #: final estimate: near 0 nothing in one keyframe places the car along its road.
 CHANGE_BANDS_PCT: tuple[float, ...] = (0.0, 1.0, 2.0, 5.0, 10.0, math.inf)
+#: Bands of the number of keyframes before a keyframe in its drive, by which a sequential evaluation
+#: splits its final estimate: how much drive the fusion had to read.
+DRIVE_BANDS: tuple[float, ...] = (0.0, 1.0, 4.0, 8.0, 16.0, 32.0, math.inf)
 
 
 @dataclass(frozen=True)
@@ -139,6 +142,38 @@ def stratified(metrics: LocalizationMetrics, key: np.ndarray, edges: tuple[float
         band = LocalizationMetrics(**{k: [metrics.values(k)[inside]] for k in names})
         out[name] = band.compute()
     return out
+
+
+def localized_from(errors_m: np.ndarray, threshold_m: float = 2.0) -> int | None:
+    """The first keyframe of a drive (errors in time order) from which every estimate to the drive's
+    end is within ``threshold_m``; None when the last one is not."""
+    outside = np.flatnonzero(~(np.asarray(errors_m, dtype=np.float64) < threshold_m))
+    if not len(outside):
+        return 0
+    last = int(outside[-1]) + 1
+    return last if last < len(errors_m) else None
+
+
+def drive_summary(
+    scene: list[str], index: np.ndarray, errors_m: np.ndarray, threshold_m: float = 2.0
+) -> dict:
+    """How long drives take to be localized: per drive (``scene``, keyframe ``index`` in it and its
+    position error), ``localized_from``; the share of drives localized before they end and the median
+    keyframes it took them."""
+    index, errors_m = np.asarray(index), np.asarray(errors_m, dtype=np.float64)
+    per_drive = {}
+    for name in dict.fromkeys(scene):
+        rows = np.flatnonzero(np.asarray(scene) == name)
+        order = rows[np.argsort(index[rows], kind="stable")]
+        per_drive[name] = localized_from(errors_m[order], threshold_m)
+    done = [k for k in per_drive.values() if k is not None]
+    return {
+        "threshold_m": threshold_m,
+        "n": len(per_drive),
+        "localized_pct": 100.0 * len(done) / max(len(per_drive), 1),
+        "median_keyframes": float(np.median(done)) if done else float("nan"),
+        "localized_from": per_drive,
+    }
 
 
 def format_table(rows: dict[str, dict], title: str | None = None) -> str:

@@ -19,7 +19,7 @@ from holo.errors import InputError
 from holo.files import atomic_path
 from holo.inference import load_model, resolve_device, world_poses
 from holo.inference.sequence import SequenceFusion, calibration, search_volume, with_spread
-from holo.metrics import ALONG_HEADING_SHIFT_M, format_table
+from holo.metrics import ALONG_HEADING_SHIFT_M, DRIVE_BANDS, drive_summary, format_table, stratified
 from holo.train.module import EvalAccumulator, HoloModule
 
 
@@ -197,6 +197,17 @@ def evaluate(
             report["samples"]["along_heading_change_pct"] = np.concatenate(acc.change_pct).tolist()
         if acc.position_std:
             report["samples"]["position_std_m"] = np.concatenate(acc.position_std).tolist()
+    if sequence is not None and acc.per_iteration:
+        # How much of its drive the fusion could read at each keyframe, and when each drive settles.
+        before: dict[str, int] = {}
+        seen: dict[str, int] = {}
+        for f in ds.frames:
+            before[f.token] = seen.get(f.scene, 0)
+            seen[f.scene] = before[f.token] + 1
+        index = np.array([before[t] for t in tokens])
+        report["samples"]["keyframes_before"] = index.tolist()
+        report["by_keyframes_before"] = stratified(acc.per_iteration[-1], index, DRIVE_BANDS)
+        report["drives"] = drive_summary(report["samples"]["scene"], index, report["samples"]["position_m"])
     if sequence is not None:
         report["single_frame"] = acc.single_frame.compute()
         report["sequence"] = {
@@ -281,6 +292,16 @@ def report_text(report: dict, name: str | None = None) -> str:
             f"{u['along']['median_std_m']:.2f} / {u['across']['median_std_m']:.2f} m, errors within 2 std "
             f"{u['along']['within_2_std_pct']:.1f} / {u['across']['within_2_std_pct']:.1f} %, Spearman with "
             f"the error {u['along']['spearman']:.2f} / {u['across']['spearman']:.2f}"
+        )
+    if "by_keyframes_before" in report:
+        lines += ["", "Final estimate by the keyframes before it in its drive (what the fusion could read)"]
+        bands = report["by_keyframes_before"].items()
+        lines.append(format_table({f"{band} (n {r['n']})": r for band, r in bands if r["n"]}))
+        d = report["drives"]
+        lines.append(
+            f"drives localized (every estimate within {d['threshold_m']:g} m from a keyframe on to the "
+            f"drive's end): {d['localized_pct']:.0f} % of {d['n']}, from a median keyframe "
+            f"{d['median_keyframes']:g}"
         )
     if "by_along_heading_change_pct" in report:
         lines += ["", _CHANGE_TITLE]

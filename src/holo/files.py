@@ -9,6 +9,7 @@ minus the user's umask; ``mkstemp`` alone would leave 0600), and renamed into pl
 
 from __future__ import annotations
 
+import fcntl
 import os
 import pickle
 import tempfile
@@ -52,6 +53,24 @@ def atomic_write(path: str | Path, write: Callable[[BinaryIO], object]) -> None:
         write(f)
         f.flush()
         os.fsync(f.fileno())
+
+
+@contextmanager
+def exclusive_lock(path: str | Path, busy: str, remove: bool = False) -> Iterator[None]:
+    """Hold an exclusive lock on the file ``path`` for the block (released when the process exits, so
+    a killed holder does not block the next run); another holder -> ``InputError(busy)``. ``remove``:
+    delete the lock file afterwards (one that sits beside a user's folder)."""
+    path = Path(path)
+    with open(path, "a") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError as exc:
+            raise InputError(busy) from exc
+        try:
+            yield
+        finally:
+            if remove:
+                path.unlink(missing_ok=True)
 
 
 def read_checkpoint(path: str | Path, map_location: str = "cpu") -> tuple[dict, DictConfig]:

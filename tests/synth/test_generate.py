@@ -72,6 +72,50 @@ def test_overwrite_replaces_only_a_holo_dataset(tmp_path, city):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["photos"]
 
 
+def test_a_folder_made_at_the_output_during_the_run_is_kept(tmp_path, city):
+    from holo.synth.nuscenes_writer import staged_directory
+
+    out = tmp_path / "ds"
+    with pytest.raises(InputError, match=r"ds \(made while this run rendered; nothing was written\) already"):
+        with staged_directory(out, overwrite=False) as stage:
+            (stage / "x").write_text("rendered")
+            out.mkdir()
+            (out / "mine.txt").write_text("user")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ds"]
+    assert [p.name for p in out.iterdir()] == ["mine.txt"]
+    # --overwrite replaces a dataset, not what a user put there while the run rendered.
+    other = tmp_path / "other"
+    with pytest.raises(InputError, match=r"other .made while this run rendered.*not a holo dataset"):
+        with staged_directory(other, overwrite=True):
+            other.mkdir()
+            (other / "mine.txt").write_text("user")
+    assert [p.name for p in other.iterdir()] == ["mine.txt"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ds", "other"]
+
+
+def test_two_runs_into_one_output_the_second_is_refused(tmp_path, city):
+    from holo.synth.nuscenes_writer import staged_directory
+
+    out = tmp_path / "ds"
+    with staged_directory(out, overwrite=False):
+        with pytest.raises(InputError, match=r"another holo synth is writing .*ds \(lock .*\.ds\.lock\)"):
+            generate(out, city.world, city.origin, city.location, _tiny(1), progress=False)
+    assert not out.exists() or not any(out.iterdir())
+    assert not (tmp_path / ".ds.lock").exists()  # the lock file goes with the run
+
+
+def test_a_symbolic_link_as_output_is_refused_and_left_alone(tmp_path, city):
+    real = tmp_path / "real"
+    generate(real, city.world, city.origin, city.location, _tiny(1), progress=False)
+    before = _tree(real)
+    link = tmp_path / "link"
+    link.symlink_to(real)
+    with pytest.raises(InputError, match=r"link is a symbolic link \(to .*real\): give the folder itself"):
+        generate(link, city.world, city.origin, city.location, _tiny(2), overwrite=True, progress=False)
+    assert link.is_symlink() and _tree(real) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link", "real"]
+
+
 def test_current_directory_as_output_is_refused(tmp_path, city, monkeypatch):
     monkeypatch.chdir(tmp_path)
     for out in (".", tmp_path, tmp_path.parent):

@@ -19,7 +19,7 @@ import shapely
 
 from holo.data import synth_layout
 from holo.errors import InputError
-from holo.files import atomic_path
+from holo.files import atomic_path, exclusive_lock
 from holo.synth.render import fill_geometry
 from holo.synth.rig import Camera
 from holo.synth.world import World, lane_count
@@ -95,13 +95,31 @@ def remove_stale_stages(out: Path) -> list[Path]:
     return removed
 
 
+def _check_target(out: Path, overwrite: bool, when: str = "") -> None:
+    """Refuse an ``out`` that a run must not replace (``when``: a note for the message)."""
+    if out.is_symlink():
+        raise InputError(
+            f"output path {out}{when} is a symbolic link (to {os.readlink(out)}): give the folder itself"
+        )
+    if out.exists() and not overwrite:
+        raise InputError(f"output directory {out}{when} already exists (pass --overwrite to replace it)")
+    if out.exists() and not out.is_dir():
+        raise InputError(f"output path {out}{when} exists and is not a directory")
+    if out.exists() and any(out.iterdir()) and not (out / DATASET_MARKER).is_file():
+        raise InputError(
+            f"--overwrite: {out}{when} is not a holo dataset (no {DATASET_MARKER}): refusing to delete it"
+        )
+
+
 @contextlib.contextmanager
 def staged_directory(out: Path, overwrite: bool) -> Iterator[Path]:
     """Yield a hidden staging folder beside ``out``; it becomes ``out`` only if the block completes.
 
     An interrupted or failed run removes the staging folder, so ``out`` is either absent, the previous
     dataset (with ``overwrite``) or a complete new one. ``overwrite`` replaces only an empty folder or
-    a holo dataset; staging folders left by killed runs are removed first.
+    a holo dataset, checked again before the swap (a folder made at ``out`` during the run is kept); a
+    symbolic link is refused. One run at a time writes a given ``out`` (a lock file beside it), and
+    staging folders left by killed runs are removed first.
     """
     out = Path(out).absolute()
     cwd = Path.cwd().resolve()
@@ -109,39 +127,35 @@ def staged_directory(out: Path, overwrite: bool) -> Iterator[Path]:
         raise InputError(
             f"output directory {out} is the current directory or contains it: choose a new folder"
         )
-    if out.exists() and not overwrite:
-        raise InputError(f"output directory {out} already exists (pass --overwrite to replace it)")
-    if out.exists() and not out.is_dir():
-        raise InputError(f"output path {out} exists and is not a directory")
-    if out.exists() and any(out.iterdir()) and not (out / DATASET_MARKER).is_file():
-        raise InputError(
-            f"--overwrite: {out} is not a holo dataset (no {DATASET_MARKER}): refusing to delete it"
-        )
+    _check_target(out, overwrite)
     out.parent.mkdir(parents=True, exist_ok=True)
-    remove_stale_stages(out)
-    stage = out.parent / f".{out.name}.partial-{os.getpid()}"
-    old = out.parent / f".{out.name}.old-{os.getpid()}"
-    if stage.exists():
-        shutil.rmtree(stage)
-    stage.mkdir()
-    try:
-        yield stage
-        if out.exists():
-            os.replace(out, old)
+    busy = f"another holo synth is writing {out} (lock {out.parent / f'.{out.name}.lock'})"
+    with exclusive_lock(out.parent / f".{out.name}.lock", busy, remove=True):
+        remove_stale_stages(out)
+        stage = out.parent / f".{out.name}.partial-{os.getpid()}"
+        old = out.parent / f".{out.name}.old-{os.getpid()}"
+        if stage.exists():
+            shutil.rmtree(stage)
+        stage.mkdir()
         try:
-            os.replace(stage, out)
-        except OSError:
-            if old.exists():
-                os.replace(old, out)  # put the previous dataset back
+            yield stage
+            _check_target(out, overwrite, " (made while this run rendered; nothing was written)")
+            if out.exists():
+                os.replace(out, old)
+            try:
+                os.replace(stage, out)
+            except OSError:
+                if old.exists():
+                    os.replace(old, out)  # put the previous dataset back
+                raise
+        except OSError as exc:
+            shutil.rmtree(stage, ignore_errors=True)
+            raise InputError(f"cannot write the dataset to {out}: {exc.strerror or exc}") from exc
+        except BaseException:
+            shutil.rmtree(stage, ignore_errors=True)
             raise
-    except OSError as exc:
-        shutil.rmtree(stage, ignore_errors=True)
-        raise InputError(f"cannot write the dataset to {out}: {exc.strerror or exc}") from exc
-    except BaseException:
-        shutil.rmtree(stage, ignore_errors=True)
-        raise
-    if old.exists():
-        shutil.rmtree(old)
+        if old.exists():
+            shutil.rmtree(old)
 
 
 class MapExpansion:

@@ -3,7 +3,6 @@ progress bar, validation every K steps, DDP across devices and nodes, mixed prec
 
 from __future__ import annotations
 
-import fcntl
 import math
 import os
 import warnings
@@ -21,7 +20,7 @@ from omegaconf import DictConfig
 
 from holo.data.datamodule import HoloDataModule, require_dataroot
 from holo.errors import InputError, Interrupted
-from holo.files import atomic_path
+from holo.files import atomic_path, exclusive_lock
 from holo.train.module import BEV_STAGES, HoloModule, submodule
 
 
@@ -140,11 +139,7 @@ def check_run_dir(run_dir: Path, resume: bool) -> None:
 def run_dir_lock(run_dir: Path) -> Iterator[None]:
     """An exclusive lock on ``run_dir`` for the process that trains there (released when it exits)."""
     run_dir.mkdir(parents=True, exist_ok=True)
-    with open(run_dir / ".lock", "w") as f:
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError as exc:
-            raise InputError(f"another training is running in {run_dir}") from exc
+    with exclusive_lock(run_dir / ".lock", f"another training is running in {run_dir}"):
         yield
 
 

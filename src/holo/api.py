@@ -19,7 +19,7 @@ from holo.data.maps import prior_tile
 from holo.errors import InputError
 from holo.geometry import SE2
 from holo.inference import confidence_from_iterates, load_model, resolve_device
-from holo.inference.sequence import SequenceFusion, calibration, search_volume, with_spread
+from holo.inference.sequence import SequenceFusion, calibration, search_volume, spread_floor, with_spread
 from holo.osm import OSMMap, read_osm, resolve_origin
 from holo.osm.raster import CityRaster
 
@@ -180,7 +180,12 @@ class Localizer:
             )
         batch = {key: v.to(self.device) for key, v in default_collate(samples).items()}
         with torch.inference_mode():
-            out = with_spread(self.model, self.model(batch), self.cfg.sequence.temperature)
+            out = with_spread(
+                self.model,
+                self.model(batch),
+                self.cfg.sequence.temperature,
+                spread_floor(self.cfg.sequence.spread_floor_m),
+            )
         return out, priors
 
     def _result(self, out: dict, priors: np.ndarray) -> LocalizationResult:
@@ -224,7 +229,9 @@ class SequenceLocalizer:
             seq.temperature if temperature is None else temperature,
             seq.floor if floor is None else floor,
         )
-        self.fusion = SequenceFusion(search_volume(model), frames, temperature, floor, future)
+        self.fusion = SequenceFusion(
+            search_volume(model), frames, temperature, floor, future, spread_floor(seq.spread_floor_m)
+        )
         self._priors: dict[Hashable, np.ndarray] = {}  # the priors of keyframes pushed, not yet returned
 
     def localize(

@@ -94,3 +94,16 @@ def test_a_drive_is_localized_from_the_keyframe_after_its_last_miss():
     # Drive a in time order: 9, 0.1, 0.5 -> localized from keyframe 1; drive b never.
     assert s["localized_from"] == {"a": 1, "b": None}
     assert s["localized_pct"] == 50.0 and s["median_keyframes"] == 1.0 and s["n"] == 2
+
+
+def test_the_floor_for_coverage_covers_what_it_says():
+    from holo.metrics import floor_for_coverage
+
+    e, s = np.array([1.0, 2.0, 3.0, 4.0]), np.zeros(4)
+    assert floor_for_coverage(e, s, 0.95) == pytest.approx(2.0)  # the largest error needs 4 / 2
+    assert floor_for_coverage(e, np.full(4, 5.0)) == 0.0  # wide enough already
+    rng = np.random.default_rng(0)
+    e, s = rng.normal(0, 3, 500), rng.uniform(0.1, 1.0, 500)
+    f = floor_for_coverage(e, s)
+    assert (np.abs(e) < 2 * np.sqrt(s**2 + f**2)).mean() >= 0.95
+    assert (np.abs(e) < 2 * np.sqrt(s**2 + (0.95 * f) ** 2)).mean() < 0.95  # and no wider than needed

@@ -101,3 +101,31 @@ def test_offline_smoothing_adds_the_next_keyframes(synth_root, tmp_path, capsys)
     # Only the next keyframes: the first of a drive is no longer its own estimate alone.
     ahead = _eval(synth_root, tmp_path / "c.json", *every, "--future", "2")
     assert ahead["sequence"]["frames"] == 0 and ahead["n"] == online["n"]
+
+
+def test_the_printed_spread_floor_makes_two_std_hold_95_percent(synth_root, tmp_path, capsys):
+    """On the same drives, the floor holo eval prints, configured, puts 95 % of errors within 2 std."""
+    first = _eval(synth_root, tmp_path / "a.json", "--sequence", "3")
+    text = capsys.readouterr().out
+    u = first["uncertainty"]
+    floor = [u["along"]["floor_for_95_pct_m"], u["across"]["floor_for_95_pct_m"]]
+    assert "systematic floor for 95 % within 2 std: sequence.spread_floor_m=" in text
+    assert u["along"]["spread_floor_m"] == 0.0
+    again = _eval(
+        synth_root, tmp_path / "b.json", "--sequence", "3", f"sequence.spread_floor_m=[{floor[0]},{floor[1]}]"
+    )
+    for axis in ("along", "across"):
+        assert again["uncertainty"][axis]["within_2_std_pct"] >= 95.0
+        # Already calibrated: the floor to set is the one set.
+        assert again["uncertainty"][axis]["floor_for_95_pct_m"] == pytest.approx(
+            again["uncertainty"][axis]["spread_floor_m"], rel=1e-3
+        )
+    assert again["samples"]["position_m"] == first["samples"]["position_m"]  # the estimates are untouched
+
+
+@pytest.mark.parametrize("bad", ["[-1,0]", "[nan,0]", "[1]", "abc"])
+def test_a_bad_spread_floor_is_one_line(synth_root, tmp_path, capsys, bad):
+    args = ["eval", "configs/template_oracle.yaml", f"data.dataroot={synth_root}", "--limit", "2"]
+    assert main([*args, f"sequence.spread_floor_m={bad}"]) != 0
+    err = capsys.readouterr().err
+    assert "spread_floor_m" in err and "Traceback" not in err

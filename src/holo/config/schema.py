@@ -316,6 +316,10 @@ class SequenceSection:
     # 100 / -60, the learned matcher's 1 / -20).
     temperature: float | None = None
     floor: float | None = None
+    # Systematic error (m, along / across the heading) that no posterior spread shows and fusion does
+    # not average out (a biased BEV): position_std_m = sqrt(posterior std^2 + floor^2). holo eval prints
+    # the floor that makes 2 std hold 95 % of the errors; fit it on training drives.
+    spread_floor_m: list[float] = field(default_factory=lambda: [0.0, 0.0])
     odometry_noise_pct: float = 0.0  # odometry error per axis, % of each increment's length
     odometry_noise_deg: float = 0.0  # and yaw error per increment
     odometry_scale_pct: float = 0.0  # per-drive wheel-scale error (std, % of every translation)

@@ -74,16 +74,36 @@ def calibration(
     return float(t if temperature is None else temperature), float(f if floor is None else floor)
 
 
-def with_spread(model: Any, out: dict, temperature: float | None = None) -> dict:
+def spread_floor(floor_m: Any) -> tuple[float, float]:
+    """``sequence.spread_floor_m`` checked: two finite metres >= 0 (along, across the heading)."""
+    try:
+        along, across = (float(v) for v in floor_m)
+    except (TypeError, ValueError):
+        raise InputError(
+            f"sequence.spread_floor_m must be two numbers (along, across), got {floor_m!r}"
+        ) from None
+    if not (math.isfinite(along) and math.isfinite(across) and along >= 0 and across >= 0):
+        raise InputError(f"sequence.spread_floor_m must be finite metres >= 0, got {list(floor_m)}")
+    return along, across
+
+
+def with_floor(std: torch.Tensor, floor_m: tuple[float, float]) -> torch.Tensor:
+    """Posterior std [B, 2] (m, along / across) and the systematic floor -> the reported spread."""
+    return torch.sqrt(std.square() + std.new_tensor(floor_m).square())
+
+
+def with_spread(
+    model: Any, out: dict, temperature: float | None = None, floor_m: tuple[float, float] = (0.0, 0.0)
+) -> dict:
     """A model's outputs with ``position_std_m`` [B, 2] (along, across its heading) where its estimate is
     picked from a pose volume: the spread of that volume's posterior at the fusion's temperature
-    (``calibration``: the one given, or the model's)."""
+    (``calibration``: the one given, or the model's), with the systematic ``floor_m`` (``with_floor``)."""
     volume = estimate_volume(model)
     if volume is None or "pose_volume" not in out or "position_std_m" in out:
         return out
     temperature, _ = calibration(model, temperature)
     spread = volume.position_spread(out["pose_volume"] / temperature, out["pose_tile"][-1][:, 2])
-    return {**out, "position_std_m": spread}
+    return {**out, "position_std_m": with_floor(spread, floor_m)}
 
 
 @dataclass(frozen=True)
@@ -106,7 +126,13 @@ class SequenceFusion:
     drive's last), then ``estimates`` and ``outputs`` read the fused posteriors as a model's estimates."""
 
     def __init__(
-        self, volume: PoseVolume, frames: int, temperature: float, floor: float, future: int = 0
+        self,
+        volume: PoseVolume,
+        frames: int,
+        temperature: float,
+        floor: float,
+        future: int = 0,
+        spread_floor_m: tuple[float, float] = (0.0, 0.0),
     ) -> None:
         if frames < 0:
             raise InputError(f"sequence.frames must be >= 0, got {frames}")
@@ -118,6 +144,7 @@ class SequenceFusion:
             raise InputError(f"sequence.floor must be a finite log-probability < 0, got {floor}")
         self.volume, self.frames, self.future = volume, frames, future
         self.temperature, self.floor = temperature, floor
+        self.spread_floor_m = spread_floor(spread_floor_m)
         self.scene: str | None = None
         # The keyframe to fuse next is `future` from the end, with up to `frames` before it.
         self.window: deque[_Keyframe] = deque(maxlen=frames + future + 1)
@@ -227,12 +254,14 @@ class SequenceFusion:
     ) -> tuple[list[Hashable], torch.Tensor, torch.Tensor, torch.Tensor]:
         """``push`` / ``flush``'s fused log-posteriors, refined together (``PoseVolume.refine``) -> their
         keys, relative poses [B, 3] (forward m, left m, yaw rad in the prior's tile), margins [B] and
-        the fused posteriors' spread along and across the heading [B, 2] (``PoseVolume.position_spread``)."""
+        the fused posteriors' spread along and across the heading [B, 2] (``PoseVolume.position_spread``,
+        with the systematic floor: ``with_floor``)."""
         if not ready:
             raise InputError("sequence: no fused keyframe to estimate (push returned none yet)")
         fused = torch.stack([f for _, f in ready])
         pose, _, margin = self.volume.refine(fused)
-        return [key for key, _ in ready], pose, margin, self.volume.position_spread(fused, pose[:, 2])
+        spread = with_floor(self.volume.position_spread(fused, pose[:, 2]), self.spread_floor_m)
+        return [key for key, _ in ready], pose, margin, spread
 
     def outputs(self, pose: torch.Tensor, margin: torch.Tensor, spread: torch.Tensor) -> dict[str, Any]:
         """Fused estimates [B, 3], their margins [B] and spreads [B, 2] (``estimates``') as a model's

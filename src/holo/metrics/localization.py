@@ -176,6 +176,18 @@ def drive_summary(
     }
 
 
+def floor_for_coverage(errors_m: np.ndarray, std_m: np.ndarray, coverage: float = 0.95) -> float:
+    """The smallest systematic floor f (m) for which ``coverage`` of the absolute errors lie within
+    2 sqrt(std^2 + f^2): each sample needs sqrt(max(0, (e/2)^2 - std^2)), and f is their quantile."""
+    e, s = np.abs(np.asarray(errors_m, dtype=np.float64)), np.asarray(std_m, dtype=np.float64)
+    ok = np.isfinite(e) & np.isfinite(s)
+    if not ok.any():
+        return float("nan")
+    need = np.sqrt(np.maximum(0.0, (e[ok] / 2) ** 2 - s[ok] ** 2))
+    # A hair above the quantile: recalls count errors strictly within the bound.
+    return float(np.quantile(need, coverage, method="higher")) * (1 + 1e-6)
+
+
 def format_table(rows: dict[str, dict], title: str | None = None) -> str:
     """Render named results (``LocalizationMetrics.compute()`` dicts) as the paper's table, in text."""
     width = max([24, *(len(name) + 1 for name in rows)])

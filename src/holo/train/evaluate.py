@@ -18,7 +18,7 @@ from holo.data.odometry import simulated_odometry
 from holo.errors import InputError
 from holo.files import atomic_path
 from holo.inference import load_model, resolve_device, world_poses
-from holo.inference.sequence import SequenceFusion, calibration, search_volume, with_spread
+from holo.inference.sequence import SequenceFusion, calibration, search_volume, spread_floor, with_spread
 from holo.metrics import ALONG_HEADING_SHIFT_M, DRIVE_BANDS, drive_summary, format_table, stratified
 from holo.train.module import EvalAccumulator, HoloModule
 
@@ -88,7 +88,12 @@ class Sequence:
         seq = cfg.sequence
         temperature, floor = calibration(model, seq.temperature, seq.floor)
         self.fusion = SequenceFusion(
-            search_volume(model), int(seq.frames), temperature, floor, int(seq.future)
+            search_volume(model),
+            int(seq.frames),
+            temperature,
+            floor,
+            int(seq.future),
+            spread_floor(seq.spread_floor_m),
         )
         self.scene = {f.token: f.scene for f in frames}
         self.odometry = simulated_odometry(
@@ -156,6 +161,7 @@ def evaluate(
     )
     acc = EvalAccumulator(float(cfg.grid.bev.mpp))
     fuse = int(cfg.sequence.frames) > 0 or int(cfg.sequence.future) > 0
+    floor_m = spread_floor(cfg.sequence.spread_floor_m)
     sequence = Sequence(cfg, module.model, ds.frames) if fuse else None
     tokens: list[str] = []
     skipped: list[str] = []
@@ -177,7 +183,7 @@ def evaluate(
             batch = {k: v.to(device) if isinstance(v, torch.Tensor) else v for k, v in batch.items()}
             out = module(batch)
             if sequence is None:
-                update((with_spread(module.model, out, cfg.sequence.temperature), batch))
+                update((with_spread(module.model, out, cfg.sequence.temperature, floor_m), batch))
             else:
                 update(sequence.push(out, batch, acc))
         if sequence is not None:
@@ -215,6 +221,12 @@ def evaluate(
             "temperature": sequence.fusion.temperature,
             "floor": sequence.fusion.floor,
         }
+    if "uncertainty" in report:
+        # The floor to configure for 95 % within 2 std: today's and the extra one, in quadrature.
+        for axis, now in zip(("along", "across"), floor_m, strict=True):
+            u = report["uncertainty"][axis]
+            u["spread_floor_m"] = now
+            u["floor_for_95_pct_m"] = math.hypot(now, u.pop("extra_floor_for_95_pct_m"))
     report["model"], report["stages"] = module.model.describe(), module.model.stage_names()
     report["split"], report["checkpoint"] = split, None if checkpoint is None else str(checkpoint)
     report["skipped"] = len(skipped)
@@ -293,6 +305,12 @@ def report_text(report: dict, name: str | None = None) -> str:
             f"{u['along']['within_2_std_pct']:.1f} / {u['across']['within_2_std_pct']:.1f} %, Spearman with "
             f"the error {u['along']['spearman']:.2f} / {u['across']['spearman']:.2f}"
         )
+        if "floor_for_95_pct_m" in u["along"]:
+            lines.append(
+                f"  systematic floor for 95 % within 2 std: sequence.spread_floor_m=[{u['along']['floor_for_95_pct_m']:.2f},"
+                f"{u['across']['floor_for_95_pct_m']:.2f}] (now [{u['along']['spread_floor_m']:g},"
+                f"{u['across']['spread_floor_m']:g}]; fit it on training drives)"
+            )
     if "by_keyframes_before" in report:
         lines += ["", "Final estimate by the keyframes before it in its drive (what the fusion could read)"]
         bands = report["by_keyframes_before"].items()

@@ -19,6 +19,7 @@ from holo.metrics import (
     LocalizationMetrics,
     RangeIoU,
     along_heading_change,
+    floor_for_coverage,
     stratified,
 )
 from holo.models import build_loss, build_model
@@ -116,6 +117,8 @@ class EvalAccumulator:
                 "median_std_m": float(np.median(s[ok])) if ok.any() else float("nan"),
                 "within_2_std_pct": 100.0 * float((e[ok] < 2 * s[ok]).mean()) if ok.any() else float("nan"),
                 "spearman": float(rho),
+                # The extra systematic floor (added in quadrature) under which 2 std would hold 95 %.
+                "extra_floor_for_95_pct_m": floor_for_coverage(e, s),
             }
         return out
 

@@ -312,3 +312,25 @@ def test_a_damaged_map_cache_is_rebuilt(synth_root, tmp_path):
     again = build_dataset(synth_config(root), "val", train=False)[0]
     torch.testing.assert_close(again["map"], first["map"])
     assert all(path.stat().st_size > 100 for path in caches)
+
+
+@pytest.mark.parametrize(
+    ("table", "content", "says"),
+    [
+        ("sample.json", '[{"token": "a", ', r"sample\.json: not valid JSON"),
+        ("scene.json", "", r"scene\.json: not valid JSON"),
+        ("ego_pose.json", '{"token": "a"}', r"ego_pose\.json: holds a JSON dict, expected a list"),
+        ("sensor.json", "[1, 2]", r"sensor\.json: record 0 is not an object with a string 'token'"),
+        ("log.json", None, r"log\.json: missing"),
+    ],
+)
+def test_a_damaged_table_is_named_in_one_line(synth_root, tmp_path, table, content, says):
+    root = tmp_path / "damaged"
+    shutil.copytree(synth_root, root, ignore=shutil.ignore_patterns("cache", "samples"))
+    path = root / "v1.0-holo" / table
+    if content is None:
+        path.unlink()
+    else:
+        path.write_text(content)
+    with pytest.raises(InputError, match=says):
+        build_dataset(synth_config(root), "val", train=False)

@@ -8,6 +8,8 @@ its own split file, SD map and origin in ``DATAROOT/holo/``.
 
 from __future__ import annotations
 
+import json
+
 from functools import cached_property
 from pathlib import Path, PurePosixPath
 
@@ -71,6 +73,43 @@ def find_version(dataroot: Path) -> str:
     return found[0]
 
 
+#: The tables the nuScenes devkit loads (``NuScenes.table_names``).
+DEVKIT_TABLES = (
+    "category",
+    "attribute",
+    "visibility",
+    "instance",
+    "sensor",
+    "calibrated_sensor",
+    "ego_pose",
+    "log",
+    "scene",
+    "sample",
+    "sample_data",
+    "sample_annotation",
+    "map",
+)
+
+
+def table_problem(folder: Path) -> str | None:
+    """What is wrong with a table folder, as one line naming the file (None: nothing found): a table
+    missing, not JSON, not a list, or holding a record that is not an object with a string token."""
+    for table in DEVKIT_TABLES:
+        path = folder / f"{table}.json"
+        if not path.is_file():
+            return f"{path}: missing (the nuScenes devkit needs every table)"
+        try:
+            rows = json.loads(path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            return f"{path}: not valid JSON ({exc})"
+        if not isinstance(rows, list):
+            return f"{path}: holds a JSON {type(rows).__name__}, expected a list of records"
+        for i, row in enumerate(rows):
+            if not isinstance(row, dict) or not isinstance(row.get("token"), str):
+                return f"{path}: record {i} is not an object with a string 'token'"
+    return None
+
+
 class NuScenesAdapter:
     """Keyframes and maps of a nuScenes dataroot through ``nuscenes.nuscenes.NuScenes``."""
 
@@ -101,7 +140,13 @@ class NuScenesAdapter:
     def nusc(self):
         from nuscenes.nuscenes import NuScenes
 
-        nusc = NuScenes(version=self.version, dataroot=str(self.dataroot), verbose=False)
+        try:
+            nusc = NuScenes(version=self.version, dataroot=str(self.dataroot), verbose=False)
+        except Exception as exc:  # the devkit's errors on a damaged table name no file: find it
+            folder = self.dataroot / self.version
+            raise InputError(
+                table_problem(folder) or f"{folder}: the nuScenes devkit cannot read these tables: {exc!r}"
+            ) from exc
         for table in nusc.table_names:
             rows = getattr(nusc, table)
             if len(nusc._token2ind[table]) != len(rows):  # the devkit keeps the last row of a token

@@ -9,7 +9,6 @@ its own split file, SD map and origin in ``DATAROOT/holo/``.
 from __future__ import annotations
 
 import json
-
 from functools import cached_property
 from pathlib import Path, PurePosixPath
 

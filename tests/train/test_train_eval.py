@@ -321,6 +321,34 @@ def test_sigterm_saves_last_checkpoint_and_exits_143(synth_root, tmp_path, monke
     assert sorted(p.name for p in last.parent.iterdir()) == ["last.ckpt"]
 
 
+def test_ctrl_c_saves_last_checkpoint_and_exits_130(synth_root, tmp_path, monkeypatch, capsys):
+    import os
+    import signal
+
+    import lightning as L
+
+    from holo.train import trainer as trainer_mod
+
+    class CtrlCAt3(L.Callback):
+        def on_before_backward(self, trainer, *args):
+            if trainer.global_step == 2:
+                os.kill(os.getpid(), signal.SIGINT)  # during step 3: the step finishes, then it stops
+
+    cfg_path = run_config(synth_root, tmp_path, steps=6, ckpt_every=100, val_every=100)
+    build = trainer_mod.build_trainer
+    monkeypatch.setattr(trainer_mod, "build_trainer", lambda c, d: _with(build(c, d), CtrlCAt3()))
+    before = signal.getsignal(signal.SIGINT)
+    assert main(["train", str(cfg_path), "--run-dir", str(tmp_path / "run")]) == 130
+    assert "interrupted at step 3" in capsys.readouterr().err
+    assert signal.getsignal(signal.SIGINT) is before  # the handler is put back
+    last = tmp_path / "run" / "checkpoints" / "last.ckpt"
+    assert torch.load(last, weights_only=False)["global_step"] == 3
+    monkeypatch.setattr(trainer_mod, "build_trainer", build)
+    assert main(["train", str(cfg_path), "--run-dir", str(tmp_path / "run"), "--resume"]) == 0
+    assert torch.load(last, weights_only=False)["global_step"] == 6
+    assert sorted(p.name for p in last.parent.iterdir()) == ["last.ckpt"]
+
+
 def test_sigterm_to_the_process_group_with_loader_workers_still_saves(synth_root, tmp_path):
     """A batch scheduler signals every process of the job: the loader workers must outlive the main
     process's checkpoint (a worker killed by SIGTERM used to crash the run before it saved)."""

@@ -168,11 +168,12 @@ def build_training_set(
     return TrainingSet(parts)
 
 
-def _ignore_sigterm(worker_id: int) -> None:
-    """Loader workers ignore SIGTERM: a batch scheduler signals the whole process group, and a worker
-    that died of it would crash the training before it saves ``last.ckpt`` (the main process stops
-    them once it has)."""
+def _ignore_stop_signals(worker_id: int) -> None:
+    """Loader workers ignore SIGTERM and SIGINT: a batch scheduler (or Ctrl-C in a terminal) signals
+    the whole process group, and a worker that died of it would crash the training before it saves
+    ``last.ckpt`` (the main process stops them once it has)."""
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 class HoloDataModule(L.LightningDataModule):
@@ -207,7 +208,7 @@ class HoloDataModule(L.LightningDataModule):
             pin_memory=torch.cuda.is_available(),
             drop_last=shuffle,
             persistent_workers=False,
-            worker_init_fn=_ignore_sigterm,
+            worker_init_fn=_ignore_stop_signals,
         )
 
     def train_dataloader(self) -> DataLoader:

@@ -5,10 +5,13 @@ from __future__ import annotations
 
 import math
 import os
+import signal
+import threading
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import lightning as L
 import torch
@@ -32,16 +35,35 @@ class AtomicCheckpointIO(TorchCheckpointIO):
             super().save_checkpoint(checkpoint, tmp, storage_options)
 
 
-class SaveOnSigterm(L.Callback):
-    """Saves ``last.ckpt`` at the end of the step during which a SIGTERM arrived (Lightning stops the
-    run right after it), in the same loop state as the periodic checkpoints, so ``--resume`` continues."""
+class SaveOnStop(L.Callback):
+    """Saves ``last.ckpt`` at the end of the step during which a SIGTERM (Lightning stops the run right
+    after it) or the first Ctrl-C arrived (this callback stops it), in the same loop state as the
+    periodic checkpoints, so ``--resume`` continues. A second Ctrl-C stops at once, unsaved."""
 
     def __init__(self, last: Path) -> None:
         self.last = last
+        self.interrupted = False
+        self._previous: Any = None
+
+    def _on_sigint(self, signum: int, frame: object) -> None:
+        if self.interrupted:
+            raise KeyboardInterrupt
+        self.interrupted = True
+
+    def on_train_start(self, trainer: L.Trainer, *args: object) -> None:
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._on_sigint)
 
     def on_train_batch_end(self, trainer: L.Trainer, *args: object) -> None:
-        if trainer.received_sigterm:
+        if trainer.received_sigterm or self.interrupted:
             trainer.save_checkpoint(self.last)
+        if self.interrupted:
+            trainer.should_stop = True
+
+    def teardown(self, trainer: L.Trainer, pl_module: L.LightningModule, stage: str) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+            self._previous = None
 
 
 def _strategy(cfg: DictConfig, multi: bool) -> str:
@@ -91,7 +113,7 @@ def build_trainer(cfg: DictConfig, run_dir: Path) -> L.Trainer:
         enable_progress_bar=True,
         callbacks=[
             ckpt,
-            SaveOnSigterm(run_dir / "checkpoints" / "last.ckpt"),
+            SaveOnStop(run_dir / "checkpoints" / "last.ckpt"),
             LearningRateMonitor("step"),
             TQDMProgressBar(refresh_rate=t.log_every),
         ],
@@ -224,4 +246,10 @@ def _train(cfg: DictConfig, run_dir: Path, resume: bool) -> Path:
             f"stopped by SIGTERM at step {trainer.global_step}; {last} saved, continue with --resume",
             exit_code=128 + 15,
         ) from exc
+    stop = next(c for c in trainer.callbacks if isinstance(c, SaveOnStop))
+    if stop.interrupted:
+        raise Interrupted(
+            f"interrupted at step {trainer.global_step}; {last} saved, continue with --resume",
+            exit_code=128 + 2,
+        )
     return last

@@ -321,6 +321,36 @@ def test_sigterm_saves_last_checkpoint_and_exits_143(synth_root, tmp_path, monke
     assert sorted(p.name for p in last.parent.iterdir()) == ["last.ckpt"]
 
 
+def test_resume_from_a_damaged_last_checkpoint_falls_back_to_the_newest_step(synth_root, tmp_path, capsys):
+    cfg_path = run_config(synth_root, tmp_path, steps=4, ckpt_every=2, val_every=100)
+    run = tmp_path / "run"
+    assert main(["train", str(cfg_path), "--run-dir", str(run)]) == 0
+    ckpts = run / "checkpoints"
+    last = ckpts / "last.ckpt"
+    last.write_bytes(last.read_bytes()[:1000])  # truncated
+    (ckpts / "step0000004.ckpt").write_bytes(b"garbage")
+    capsys.readouterr()
+    assert main(["train", str(cfg_path), "--run-dir", str(run), "--resume", "train.steps=6"]) == 1
+    assert "train.steps=6, but" in capsys.readouterr().err  # OneCycle's length is fixed
+    assert main(["train", str(cfg_path), "--run-dir", str(run), "--resume"]) == 0
+    err = capsys.readouterr().err
+    assert "last.ckpt is not a holo checkpoint" in err and "resuming from" in err and "step0000002" in err
+    assert torch.load(last, weights_only=True)["global_step"] == 4
+
+    class Payload:
+        def __reduce__(self):
+            return (print, ("this ran",))
+
+    torch.save({"state_dict": Payload()}, last)  # a crafted checkpoint is never unpickled
+    for step in ckpts.glob("step*.ckpt"):
+        step.write_bytes(b"garbage")
+    assert main(["train", str(cfg_path), "--run-dir", str(run), "--resume"]) == 1
+    out = capsys.readouterr()
+    assert "this ran" not in out.out
+    assert "could run code" in out.err and "no step checkpoint in" in out.err
+    assert len(out.err.strip().splitlines()) == 1
+
+
 def test_ctrl_c_saves_last_checkpoint_and_exits_130(synth_root, tmp_path, monkeypatch, capsys):
     import os
     import signal

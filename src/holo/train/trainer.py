@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 import os
 import signal
+import sys
 import threading
 import warnings
 from collections.abc import Iterator
@@ -23,7 +24,7 @@ from omegaconf import DictConfig
 
 from holo.data.datamodule import HoloDataModule, require_dataroot
 from holo.errors import InputError, Interrupted
-from holo.files import atomic_path, exclusive_lock
+from holo.files import atomic_path, exclusive_lock, read_checkpoint
 from holo.train.module import BEV_STAGES, HoloModule, submodule
 
 
@@ -89,7 +90,7 @@ def build_trainer(cfg: DictConfig, run_dir: Path) -> L.Trainer:
         save_top_k=-1,
         save_last=True,
         # check_run_dir refuses a second training in a run dir, so an existing last.ckpt (saved by
-        # SaveOnSigterm, or by the run being resumed) is this run's own: overwrite it, never "last-v1".
+        # SaveOnStop, or by the run being resumed) is this run's own: overwrite it, never "last-v1".
         enable_version_counter=False,
     )
     return L.Trainer(
@@ -157,6 +158,25 @@ def check_run_dir(run_dir: Path, resume: bool) -> None:
         )
 
 
+def resume_checkpoint(run_dir: Path) -> Path:
+    """What ``--resume`` continues from: ``last.ckpt`` or, where that cannot be read as a checkpoint
+    (damaged, or a pickle that could run code), the newest step checkpoint that can, with a warning."""
+    ckpts = run_dir / "checkpoints"
+    try:
+        read_checkpoint(ckpts / "last.ckpt")
+        return ckpts / "last.ckpt"
+    except InputError as exc:
+        problem = str(exc)
+    for step in sorted(ckpts.glob("step*.ckpt"), reverse=True):
+        try:
+            read_checkpoint(step)
+        except InputError:
+            continue
+        print(f"holo train: warning: {problem}; resuming from {step}", file=sys.stderr)
+        return step
+    raise InputError(f"--resume: {problem}, and no step checkpoint in {ckpts} can be read either")
+
+
 @contextmanager
 def run_dir_lock(run_dir: Path) -> Iterator[None]:
     """An exclusive lock on ``run_dir`` for the process that trains there (released when it exits)."""
@@ -176,8 +196,6 @@ def load_init_weights(
     to the model (e.g. ``bev.backbone.fine``), that the checkpoint may lack: a branch added to a trained
     model keeps its own initialisation. Every other weight must be there and fit.
     """
-    from holo.inference import read_checkpoint
-
     state = {
         k: v.float() if v.dtype == torch.float16 else v
         for k, v in read_checkpoint(path)[0]["state_dict"].items()
@@ -229,7 +247,15 @@ def _train(cfg: DictConfig, run_dir: Path, resume: bool) -> Path:
     last = run_dir / "checkpoints" / "last.ckpt"
     module = HoloModule(cfg)
     init = cfg.train.init_checkpoint
-    if init and not (resume and last.is_file()):
+    start = resume_checkpoint(run_dir) if resume and last.is_file() else None
+    if start is not None and cfg.train.scheduler == "onecycle":
+        before = read_checkpoint(start)[1].train.steps
+        if before != cfg.train.steps:
+            raise InputError(
+                f"--resume: train.steps={cfg.train.steps}, but {start} was trained for {before} under the "
+                "OneCycle schedule, whose length is fixed (resume with the same steps)"
+            )
+    if init and start is None:
         load_init_weights(module, init, cfg.train.init_modules, list(cfg.train.init_new))
     try:
         with warnings.catch_warnings():
@@ -238,7 +264,7 @@ def _train(cfg: DictConfig, run_dir: Path, resume: bool) -> Path:
             trainer.fit(
                 module,
                 datamodule=HoloDataModule(cfg),
-                ckpt_path=str(last) if resume and last.is_file() else None,
+                ckpt_path=None if start is None else str(start),
             )
     except SIGTERMException as exc:
         # Lightning's SIGTERMException is a SystemExit with code 0: a killed run must not look finished.

@@ -36,16 +36,16 @@ demo: $(STAMP)
 # The whole suite, its tests spread over TEST_WORKERS processes; `make test-fast` skips the tests marked
 # slow (2-process DDP, overfitting one batch, subprocess and real-extract renders).
 test: $(STAMP) $(AV2_STAMP)
-	$(PY) -m ruff check src tests benchmarks
+	$(PY) -m ruff check src tests benchmarks examples
 	$(PY) -m pytest -q -n $(TEST_WORKERS) $(PYTEST_ARGS)
 	HOLO_REQUIRE_AV2=1 $(AV2_VENV)/bin/python -m pytest -q -p no:cacheprovider tests/data/test_av2.py -k official_av2
 
 test-fast: $(STAMP)
-	$(PY) -m ruff check src tests benchmarks
+	$(PY) -m ruff check src tests benchmarks examples
 	$(PY) -m pytest -q -n $(TEST_WORKERS) -m "not slow" $(PYTEST_ARGS)
 
 lint: $(STAMP)
-	$(PY) -m ruff check src tests benchmarks
+	$(PY) -m ruff check src tests benchmarks examples
 	$(PY) -m ruff format --check src tests benchmarks
 
 bench: $(STAMP)

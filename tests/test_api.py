@@ -214,4 +214,4 @@ def test_a_searching_model_reports_the_searchs_confidence(synth_root, tmp_path):
         out = loc.model(collate([sample]))
     assert res.per_iteration.shape == (1, 1, 3)
     assert np.isfinite(res.confidence).all() and 0 <= res.confidence[0] <= 1
-    np.testing.assert_allclose(res.confidence, margin_confidence(out["coarse_margin"]).numpy(), rtol=1e-5)
+    np.testing.assert_allclose(res.confidence, margin_confidence(out["search_margin"]).numpy(), rtol=1e-5)

@@ -107,8 +107,8 @@ def test_estimator_refines_from_a_coarse_estimate_with_the_finest_iterations():
     )
     phi = torch.randn(2, 8, 128, 128)
     out = est(phi, torch.randn(2, 8, 128, 128), init_pose=TRUE[:2], iterations=2)
-    assert len(out["pose_tile"]) == 2 and len(out["search_logits"]) == 2
-    span = out["search_poses"][0].view(2, 9, 2, 81, 3)[0, :, 0, 40, 2] - TRUE[0, 2]
+    assert len(out["pose_tile"]) == 2 and len(out["readout_logits"]) == 2
+    span = out["readout_poses"][0].view(2, 9, 2, 81, 3)[0, :, 0, 40, 2] - TRUE[0, 2]
     # Iteration 5 of 6 (scale 1/16): +-30 deg / 16.
     torch.testing.assert_close(span.abs().amax(), torch.tensor(math.radians(30.0) / 16), atol=1e-5, rtol=0)
     state = prior_state(BEV, MAP, 2, torch.device("cpu"))

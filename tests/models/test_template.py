@@ -97,7 +97,7 @@ def test_finds_a_known_pose_to_a_cell_and_a_yaw_step(model):
     # Homography, corners and pose agree (pose -> H as the rest of holo does it).
     rel = homography_to_relative_pose(out["homography"][0].double(), bev, map_grid)
     torch.testing.assert_close(rel.data.float(), out["pose_tile"][0], atol=1e-3, rtol=0)
-    assert out["valid"][0].all() and (out["score_margin"] > 0).all()
+    assert out["valid"][0].all() and (out["search_margin"] > 0).all()
 
 
 def test_sub_cell_refinement_beats_the_grid():
@@ -136,7 +136,7 @@ def test_the_batch_prior_orients_the_box_support():
         err = (out["pose_tile"][0][:, :2] - gt[:, :2]).norm(dim=-1)
         assert (err[:3] < map_grid.mpp).all()  # world offsets within ±30 m: found either way
         assert bool(err[3] < map_grid.mpp) is (support == "disk")
-        assert bool(torch.isfinite(out["score"]).all())
+        assert bool(torch.isfinite(out["search_score"]).all())
 
 
 def test_prior_yaw_near_pi_wraps_in_the_world_pose():
@@ -184,14 +184,14 @@ def test_builds_from_the_config_and_follows_the_output_contract():
         assert len(out[key]) == 1 and out[key][0].shape == shape, key
     assert out["bev_logits"].shape == (2, 2, bev.height, bev.width)
     assert out["map_logits"].shape == (2, 2, map_grid.height, map_grid.width)
-    assert out["score"].shape == out["confidence"].shape == (2,)
+    assert out["search_score"].shape == out["confidence"].shape == (2,)
     h = relative_pose_to_homography(SE2(out["pose_tile"][0].double()), bev, map_grid).float()
     torch.testing.assert_close(out["homography"][0], h)
     # ``search`` (HOLO's coarse stage) is the same search on given probabilities.
     pose, score, margin = model.search(batch["bev_target"], batch["map"])
     torch.testing.assert_close(pose, out["pose_tile"][0])
-    torch.testing.assert_close(score, out["score"])
-    torch.testing.assert_close(margin, out["score_margin"])
+    torch.testing.assert_close(score, out["search_score"])
+    torch.testing.assert_close(margin, out["search_margin"])
     total, _ = build_loss(cfg)(out, batch)  # the evaluation's loss runs on it
     assert torch.isfinite(total)
 

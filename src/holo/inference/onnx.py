@@ -78,5 +78,5 @@ class OnnxModel:
         return {
             **self.search.estimate(pose, score),
             "bev_logits": logits,
-            "coarse_margin": margin,
+            "search_margin": margin,
         }

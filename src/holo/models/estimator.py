@@ -47,9 +47,9 @@ def stack_states(
         "valid": [s.valid for s in states],
     }
     if steps:
-        out["search_logits"] = [s.logits for s in steps]
-        out["search_poses"] = [s.poses for s in steps]
-        out["search_spacing"] = [s.spacing for s in steps]
+        out["readout_logits"] = [s.logits for s in steps]
+        out["readout_poses"] = [s.poses for s in steps]
+        out["readout_spacing"] = [s.spacing for s in steps]
     return out
 
 

@@ -90,7 +90,7 @@ class HOLO(nn.Module):
             out = self.estimator(phi_bev, phi_map, **kw)
         out["bev_logits"], out["map_logits"] = bev_logits, map_logits
         if init is not None:
-            out["coarse_pose_tile"], out["coarse_score"], out["coarse_margin"] = init, score, margin
+            out["coarse_pose_tile"], out["search_score"], out["search_margin"] = init, score, margin
             # The search's margin over distant candidates says more than the iterates' spread does.
             out["confidence"] = margin_confidence(margin)
         return out

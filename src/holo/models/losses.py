@@ -127,9 +127,9 @@ class HoloLoss(nn.Module):
                 corner_err = (out["corners"][i].float() - batch["corners_gt"].float()).norm(dim=-1).mean()
                 step = step + self.lambda_corner * corner_err
                 terms[f"corner_err_px/{i}"] = corner_err
-            if "search_logits" in out and self.lambda_readout > 0:
+            if "readout_logits" in out and self.lambda_readout > 0:
                 nll = readout_nll(
-                    out["search_logits"][i], out["search_poses"][i], out["search_spacing"][i], gt
+                    out["readout_logits"][i], out["readout_poses"][i], out["readout_spacing"][i], gt
                 )
                 step = step + self.lambda_readout * nll
                 terms[f"readout_nll/{i}"] = nll

@@ -393,8 +393,8 @@ class TemplateMatcher(PoseVolume):
             "pose_volume": volume,
             "bev_logits": bev_logits,
             "map_logits": self.map_logits(batch["map"]),
-            "score": best,
-            "score_margin": margin,
+            "search_score": best,
+            "search_margin": margin,
             "confidence": margin_confidence(margin),
         }
 

@@ -116,6 +116,26 @@ def test_a_symbolic_link_as_output_is_refused_and_left_alone(tmp_path, city):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["link", "real"]
 
 
+def test_the_disk_estimate_bounds_what_a_run_writes_and_a_full_disk_is_refused_first(
+    tmp_path, city, monkeypatch, capsys
+):
+    import shutil
+    from collections import namedtuple
+
+    out = tmp_path / "ds"
+    cfg = _tiny(1)
+    generate(out, city.world, city.origin, city.location, cfg, progress=True)
+    assert "holo synth: 1 scenes, about" in capsys.readouterr().err
+    images = sum(p.stat().st_size for p in (out / "samples").rglob("*.jpg"))
+    need = gen_mod.estimated_bytes(cfg, 6)
+    assert images <= need < 4 * images  # an upper estimate, and not a wild one
+    usage = namedtuple("usage", "total used free")
+    monkeypatch.setattr(shutil, "disk_usage", lambda p: usage(10**9, 10**9, need // 2))
+    with pytest.raises(InputError, match=r"1 scenes need about [0-9.]+ MB of images, .* has [0-9.]+ MB free"):
+        generate(tmp_path / "full", city.world, city.origin, city.location, cfg, progress=False)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ds"]  # refused before anything was made
+
+
 def test_current_directory_as_output_is_refused(tmp_path, city, monkeypatch):
     monkeypatch.chdir(tmp_path)
     for out in (".", tmp_path, tmp_path.parent):

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import re
+import shutil
+import sys
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -231,6 +233,34 @@ def split_areas(world: World, cfg: SynthConfig) -> dict[str, shapely.Polygon] | 
     }
 
 
+#: JPEG bytes per image pixel of holo's renders at quality 90 (0.16 measured on a 6-scene procedural
+#: render at 800x450), with headroom for richer scenes, and per file (headers: small images); tables
+#: and sidecars add little.
+JPEG_BYTES_PER_PIXEL = 0.25
+JPEG_BYTES_PER_FILE = 2048
+
+
+def estimated_bytes(cfg: SynthConfig, n_cameras: int) -> int:
+    """About how much disk a dataset of ``cfg`` takes: its keyframes' images (an upper estimate)."""
+    keyframes = cfg.scenes * (round(cfg.drive.duration_s * cfg.drive.keyframe_hz) + 1)
+    width, height = cfg.resolution
+    return int(keyframes * n_cameras * (width * height * JPEG_BYTES_PER_PIXEL + JPEG_BYTES_PER_FILE))
+
+
+def check_disk(out: Path, cfg: SynthConfig, n_cameras: int, progress: bool = True) -> None:
+    """Say how much the run will write and refuse it, before any work, where the disk lacks the room."""
+    need = estimated_bytes(cfg, n_cameras)
+    where = next(p for p in (out.absolute(), *out.absolute().parents) if p.exists())
+    free = shutil.disk_usage(where).free
+    size = lambda n: f"{n / 1e9:.1f} GB" if n >= 1e9 else f"{n / 1e6:.1f} MB"  # noqa: E731
+    if need > free:
+        raise InputError(
+            f"{cfg.scenes} scenes need about {size(need)} of images, {where} has {size(free)} free"
+        )
+    if progress:
+        print(f"holo synth: {cfg.scenes} scenes, about {size(need)} of images", file=sys.stderr)
+
+
 def generate(
     out: str | Path,
     world: World,
@@ -265,8 +295,9 @@ def generate(
     n_val = val_scenes(cfg)
     areas = split_areas(world, cfg)
 
+    check_disk(out, cfg, 6 if av2 is None else 7, progress)
     drives, traffic, lights = [], [], []
-    for i in range(cfg.scenes):
+    for i in tqdm(range(cfg.scenes), desc="holo synth: drives", unit="scene", disable=not progress):
         rng = _scene_rng(cfg.seed, 1, i)
         region = None if areas is None else areas["val" if i >= cfg.scenes - n_val else "train"]
         ego = drive(world, rng, cfg.drive, region=region)

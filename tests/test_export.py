@@ -52,6 +52,20 @@ def test_camera_model_runs_in_onnxruntime_as_a_localizer(camera_checkpoint, synt
     assert np.abs(a.pose[:, :2] - b.pose[:, :2]).max() < 1e-3
     assert np.degrees(np.abs(a.pose[:, 2] - b.pose[:, 2])).max() < 1e-3
     assert a.per_iteration.shape == b.per_iteration.shape
+    np.testing.assert_allclose(a.confidence, b.confidence, atol=1e-3)
+    if not search:
+        assert a.position_std_m is None and b.position_std_m is None
+        return
+    # The search's spread, and a drive fused over keyframes, come out of ONNX as out of torch.
+    np.testing.assert_allclose(a.position_std_m, b.position_std_m, atol=1e-2)
+    runs = [torch_loc.sequence(frames=2), onnx_loc.sequence(frames=2)]
+    for i in range(3):
+        imgs, k, r, t = _inputs(ds, i)
+        prior, odo = ds[i]["pose_prior"].numpy(), np.asarray(ds.frames[i].ego_pose)
+        a, b = (s.localize(ds.frames[i].scene, imgs, k, r, t, prior, odo, sd) for s in runs)
+        assert np.abs(a.pose[:, :2] - b.pose[:, :2]).max() < 1e-2
+        assert np.degrees(np.abs(a.pose[:, 2] - b.pose[:, 2])).max() < 1e-2
+        np.testing.assert_allclose(a.position_std_m, b.position_std_m, atol=1e-2)
 
 
 def test_export_refuses_bad_input(oracle_checkpoint, tmp_path):

@@ -12,6 +12,7 @@ from omegaconf import DictConfig, OmegaConf
 from holo.config import from_container, grids
 from holo.errors import InputError
 from holo.models.pose_volume import batch_prior_yaw
+from holo.models.template import margin_confidence
 
 #: The ONNX metadata keys ``holo.export`` writes: the experiment config (YAML) and the graph's kind.
 CONFIG_KEY, KIND_KEY = "holo_config", "holo_graph"
@@ -20,7 +21,9 @@ CONFIG_KEY, KIND_KEY = "holo_config", "holo_graph"
 class OnnxModel:
     """``OnnxModel(path)(batch)`` -> the output dict of the torch model (``pose_tile``, ``homography``,
     ``corners`` per iteration, ``bev_logits`` where the graph computes them). The search that follows a
-    ``bev`` graph runs in PyTorch, built from the config stored in the file. CPU only."""
+    ``bev`` graph runs in PyTorch, built from the config stored in the file (``search``), and gives the
+    torch model's ``pose_volume``, margin and confidence, so the spread and sequences work alike. CPU
+    only."""
 
     def __init__(self, path: str | Path, threads: int | None = None) -> None:
         import onnxruntime as ort
@@ -72,11 +75,15 @@ class OnnxModel:
                 "homography": list(hs.unbind(1)),
             }
         logits = outs[0]
-        pose, score, margin = self.search.search(
+        volume = self.search.search_scores(
             torch.sigmoid(logits), batch["map"].float().cpu(), batch_prior_yaw(batch)
         )
+        pose, score, margin = self.search.refine(volume)
         return {
             **self.search.estimate(pose, score),
             "bev_logits": logits,
+            "pose_volume": volume,  # as the torch model's: the spread and the sequence fusion read it
+            "search_score": score,
             "search_margin": margin,
+            "confidence": margin_confidence(margin),
         }

@@ -28,6 +28,7 @@ import torch.nn.functional as F
 
 from holo.errors import InputError
 from holo.geometry import SE2
+from holo.inference.onnx import OnnxModel
 from holo.models.estimator import stack_states
 from holo.models.homography_head import pose_state
 from holo.models.orienternet import OrienterNet
@@ -44,10 +45,13 @@ LEARNED_CALIBRATION = (1.0, -20.0)
 
 def estimate_volume(model: Any) -> PoseVolume | None:
     """The exhaustive search whose candidates a model's estimate is picked from (``pose_volume`` in its
-    output): a ``model.name: template`` model itself, HOLO's coarse stage without refinement, or the
-    learned matcher's (``model.name: orienternet``) pose volume; None for any other model."""
+    output): a ``model.name: template`` model itself, HOLO's coarse stage without refinement, the
+    learned matcher's (``model.name: orienternet``) pose volume, or an ONNX BEV graph's search; None for
+    any other model."""
     if isinstance(model, OrienterNet):
         return model.volume
+    if isinstance(model, OnnxModel):  # a BEV graph with the search after it, or a pose graph
+        return model.search
     volume = model if isinstance(model, PoseVolume) else getattr(model, "coarse", None)
     if not isinstance(volume, PoseVolume) or getattr(model, "coarse_iterations", 0) != 0:
         return None

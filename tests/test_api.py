@@ -215,3 +215,33 @@ def test_a_searching_model_reports_the_searchs_confidence(synth_root, tmp_path):
     assert res.per_iteration.shape == (1, 1, 3)
     assert np.isfinite(res.confidence).all() and 0 <= res.confidence[0] <= 1
     np.testing.assert_allclose(res.confidence, margin_confidence(out["search_margin"]).numpy(), rtol=1e-5)
+
+
+def test_the_api_and_holo_eval_give_one_keyframe_the_same_pose_confidence_and_spread(synth_root, tmp_path):
+    """Both go through ``holo.inference.Predictor``: the same numbers for the same input, the spread's
+    systematic floor included."""
+    import json
+
+    from omegaconf import OmegaConf
+
+    from holo.cli.main import main
+    from holo_testing import save_checkpoint, synth_config
+
+    cfg = synth_config(synth_root)
+    OmegaConf.update(cfg, "model.coarse", {"enabled": True, "refine_iterations": 0}, merge=True)
+    OmegaConf.update(cfg, "sequence.spread_floor_m", [0.7, 0.2])
+    ckpt = save_checkpoint(cfg, tmp_path / "search.ckpt")
+    loc = Localizer.from_checkpoint(ckpt)
+    ds = build_dataset(cfg, "val", train=False)
+    lm = ds.adapter.location_maps(ds.frames[0].location, with_hd=False)
+    sd = read_osm(lm.osm_path, resolve_origin(lm.origin, lm.offset_m), progress=False)
+    imgs, k, r, t = _inputs(ds, 0)
+    res = loc.localize(imgs, k, r, t, ds[0]["pose_prior"].numpy(), sd)
+    assert (res.position_std_m >= [0.7, 0.2]).all()  # never below the floor
+    out = tmp_path / "eval.json"
+    assert main(["eval", "--checkpoint", str(ckpt), "--limit", "1", "--json", str(out)]) == 0
+    samples = json.loads(out.read_text())["samples"]
+    gt = np.asarray(ds.frames[0].ego_pose)
+    assert np.hypot(*(res.pose[0, :2] - gt[:2])) == pytest.approx(samples["position_m"][0], abs=1e-3)
+    np.testing.assert_allclose(res.position_std_m[0], samples["position_std_m"][0], atol=1e-4)
+    assert res.confidence[0] == pytest.approx(samples["confidence"][0], abs=1e-5)

@@ -2,12 +2,12 @@
 
 __version__ = "0.1.0"
 
-__all__ = ["LocalizationResult", "Localizer", "__version__"]
+__all__ = ["Localizer", "Prediction", "__version__"]
 
 
 def __getattr__(name: str):
     # The API pulls in torch and the model; import it only when asked for.
-    if name in ("Localizer", "LocalizationResult"):
+    if name in ("Localizer", "Prediction"):
         from holo import api
 
         return getattr(api, name)

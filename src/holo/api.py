@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Hashable
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -17,25 +16,10 @@ from holo.data.batch import camera_inputs
 from holo.data.calibration import check_camera, check_pose
 from holo.data.maps import prior_tile
 from holo.errors import InputError
-from holo.geometry import SE2
-from holo.inference import confidence_from_iterates, load_model, resolve_device
-from holo.inference.sequence import SequenceFusion, calibration, search_volume, spread_floor, with_spread
+from holo.inference import load_model, resolve_device
+from holo.inference.predictor import Prediction, Predictor
 from holo.osm import OSMMap, read_osm, resolve_origin
 from holo.osm.raster import CityRaster
-
-
-@dataclass
-class LocalizationResult:
-    """Estimates for a batch of B queries (world frame: ENU metres, yaw CCW from east in radians)."""
-
-    pose: np.ndarray  # [B, 3] final estimate
-    per_iteration: np.ndarray  # [B, I, 3] estimate after each iteration
-    homography: np.ndarray  # [B, 3, 3] final BEV px -> map-tile px homography
-    pose_tile: np.ndarray  # [B, 3] final estimate in the prior's tile frame (forward, left, yaw)
-    confidence: np.ndarray  # [B] in [0, 1]: the search's margin, else 1 / (1 + last step in m + in deg)
-    # [B, 2] standard deviation (m) of the position along and across the estimated heading under the
-    # search's posterior; None where the estimate is not picked from a pose volume (HOLO's iterations)
-    position_std_m: np.ndarray | None = None
 
 
 class Localizer:
@@ -45,6 +29,7 @@ class Localizer:
         """``model``: a torch model (``holo.models.build_model``) or an ``holo.inference.onnx.OnnxModel``."""
         self.cfg, self.device = cfg, resolve_device(device)
         self.model = model.to(self.device).eval()
+        self.predictor = Predictor(self.model, cfg)
         self.bev_grid, self.map_grid = grids(cfg)
         self.image_size = tuple(int(v) for v in cfg.data.image_size)
         self.n_cameras = cfg.data.n_cameras
@@ -116,7 +101,7 @@ class Localizer:
         prior,
         osm: str | Path | OSMMap | CityRaster,
         origin: str | tuple[float, float] | None = None,
-    ) -> LocalizationResult:
+    ) -> Prediction:
         """Localize B rigs of N cameras: images [B?][N] of HxWx3 uint8 RGB (any size: they are resized
         and cropped exactly as in evaluation; smaller than the network input warns), intrinsics [B?, N, 3, 3] of those images, camera -> ego
         rotation [B?, N, 3, 3] and translation [B?, N, 3], prior [B?, 3] (x, y, yaw) in the map frame."""
@@ -179,34 +164,10 @@ class Localizer:
                 }
             )
         batch = {key: v.to(self.device) for key, v in default_collate(samples).items()}
-        with torch.inference_mode():
-            out = with_spread(
-                self.model,
-                self.model(batch),
-                self.cfg.sequence.temperature,
-                spread_floor(self.cfg.sequence.spread_floor_m),
-            )
-        return out, priors
+        return self.predictor.outputs(batch), priors
 
-    def _result(self, out: dict, priors: np.ndarray) -> LocalizationResult:
-        spread = out.get("position_std_m")
-        prior_t = SE2(torch.as_tensor(priors, dtype=torch.float64))
-        per_it = torch.stack(
-            [prior_t.compose(SE2(p.double().cpu())).data for p in out["pose_tile"]], 1
-        ).numpy()
-        return LocalizationResult(
-            pose=per_it[:, -1],
-            per_iteration=per_it,
-            homography=out["homography"][-1].double().cpu().numpy(),
-            pose_tile=out["pose_tile"][-1].double().cpu().numpy(),
-            # A model's own confidence (the search's margin) where it has one, as ``holo eval`` reads it.
-            confidence=(
-                out["confidence"].double().cpu().numpy()
-                if "confidence" in out
-                else confidence_from_iterates(per_it)
-            ),
-            position_std_m=None if spread is None else spread.double().cpu().numpy(),
-        )
+    def _result(self, out: dict, priors: np.ndarray) -> Prediction:
+        return self.predictor.prediction(out, priors)
 
 
 class SequenceLocalizer:
@@ -222,16 +183,8 @@ class SequenceLocalizer:
         floor: float | None,
         future: int = 0,
     ) -> None:
-        seq, model = localizer.cfg.sequence, localizer.model
         self.localizer = localizer
-        temperature, floor = calibration(
-            model,
-            seq.temperature if temperature is None else temperature,
-            seq.floor if floor is None else floor,
-        )
-        self.fusion = SequenceFusion(
-            search_volume(model), frames, temperature, floor, future, spread_floor(seq.spread_floor_m)
-        )
+        self.fusion = localizer.predictor.fusion(frames, future, temperature, floor)
         self._priors: dict[Hashable, np.ndarray] = {}  # the priors of keyframes pushed, not yet returned
 
     def localize(
@@ -245,7 +198,7 @@ class SequenceLocalizer:
         odometry,
         osm: str | Path | OSMMap | CityRaster,
         origin: str | tuple[float, float] | None = None,
-    ) -> LocalizationResult:
+    ) -> Prediction:
         """One keyframe of ``drive`` (a new name starts a new drive): the arguments of
         ``Localizer.localize`` for one rig, plus its odometry pose [3] (x, y, yaw in any frame fixed for
         the drive). ``confidence`` grows with the fused posterior's margin (``SequenceFusion.outputs``).
@@ -271,7 +224,7 @@ class SequenceLocalizer:
         odometry,
         osm: str | Path | OSMMap | CityRaster,
         origin: str | tuple[float, float] | None = None,
-    ) -> list[tuple[Hashable, LocalizationResult]]:
+    ) -> list[tuple[Hashable, Prediction]]:
         """One keyframe, named ``key``, with the arguments of ``localize`` -> ``(key, result)`` of every
         keyframe now complete: the one ``future`` keyframes back, and first the previous drive's
         pending ones when ``drive`` changes. ``flush`` after a drive's last keyframe returns the rest."""
@@ -290,20 +243,16 @@ class SequenceLocalizer:
         )
         return self._results(ready)
 
-    def flush(self) -> list[tuple[Hashable, LocalizationResult]]:
+    def flush(self) -> list[tuple[Hashable, Prediction]]:
         """The pending keyframes of the drive, fused with the next keyframes they have; then a new drive."""
         return self._results(self.fusion.flush())
 
-    def _results(
-        self, ready: list[tuple[Hashable, torch.Tensor]]
-    ) -> list[tuple[Hashable, LocalizationResult]]:
+    def _results(self, ready: list[tuple[Hashable, torch.Tensor]]) -> list[tuple[Hashable, Prediction]]:
         if not ready:
             return []
         keys, pose, margin, spread = self.fusion.estimates(ready)
         results = []
         for i, key in enumerate(keys):
             fused = self.fusion.outputs(pose[i : i + 1], margin[i : i + 1], spread[i : i + 1])
-            result = self.localizer._result(fused, self._priors.pop(key))
-            result.confidence = fused["confidence"].double().cpu().numpy()
-            results.append((key, result))
+            results.append((key, self.localizer._result(fused, self._priors.pop(key))))
         return results

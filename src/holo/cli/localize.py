@@ -16,7 +16,8 @@ def _localize(args: argparse.Namespace) -> int:
     from holo.config import grids
     from holo.data.datamodule import build_dataset
     from holo.data.dataset import collate
-    from holo.inference import load_model, world_poses
+    from holo.inference import load_model
+    from holo.inference.predictor import Predictor
     from holo.metrics import pose_errors
     from holo.viz.localization import localization_figure
 
@@ -37,9 +38,10 @@ def _localize(args: argparse.Namespace) -> int:
         )
     sample = ds[index]
     batch = collate([sample])
-    with torch.inference_mode():
-        out = model(batch)
-    est = world_poses(batch["pose_prior"], out["pose_tile"][-1])[0]
+    predictor = Predictor(model, cfg)
+    out = predictor.outputs(batch)
+    pred = predictor.prediction(out, batch["pose_prior"])
+    est = torch.from_numpy(pred.pose[0])
     gt, prior = batch["pose_gt"][0], batch["pose_prior"][0]
     fmt = lambda p: f"x {p[0]:.2f} m, y {p[1]:.2f} m, yaw {math.degrees(p[2]):.2f}°"  # noqa: E731
     print(f"sample {index} ({ds.frames[index].token}, {ds.frames[index].location}): {model.describe()}")
@@ -52,6 +54,11 @@ def _localize(args: argparse.Namespace) -> int:
             f"  {name} error: {e.position_m[0]:.2f} m (lateral {e.lateral_m[0]:.2f}, longitudinal "
             f"{e.longitudinal_m[0]:.2f}), {e.orientation_deg[0]:.2f}°"
         )
+    line = f"  confidence {pred.confidence[0]:.2f}"
+    if pred.position_std_m is not None:
+        along, across = pred.position_std_m[0]
+        line += f", spread along / across the heading {along:.2f} / {across:.2f} m (1 std)"
+    print(line)
     if args.out:
         bev, map_grid = grids(cfg)
         e = pose_errors(est[None], gt[None])

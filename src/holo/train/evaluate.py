@@ -18,7 +18,7 @@ from holo.data.odometry import simulated_odometry
 from holo.errors import InputError
 from holo.files import atomic_path
 from holo.inference import load_model, resolve_device, world_poses
-from holo.inference.sequence import SequenceFusion, calibration, search_volume, spread_floor, with_spread
+from holo.inference.predictor import Predictor
 from holo.metrics import ALONG_HEADING_SHIFT_M, DRIVE_BANDS, drive_summary, format_table, stratified
 from holo.train.module import EvalAccumulator, HoloModule
 
@@ -84,17 +84,9 @@ class Sequence:
     (``holo.inference.sequence``). With future keyframes a keyframe's estimate waits for them, so
     ``push`` and ``flush`` return the samples that are complete, in the dataset's order."""
 
-    def __init__(self, cfg: DictConfig, model: torch.nn.Module, frames: list) -> None:
+    def __init__(self, cfg: DictConfig, predictor: Predictor, frames: list) -> None:
         seq = cfg.sequence
-        temperature, floor = calibration(model, seq.temperature, seq.floor)
-        self.fusion = SequenceFusion(
-            search_volume(model),
-            int(seq.frames),
-            temperature,
-            floor,
-            int(seq.future),
-            spread_floor(seq.spread_floor_m),
-        )
+        self.fusion = predictor.fusion(int(seq.frames), int(seq.future))
         self.scene = {f.token: f.scene for f in frames}
         self.odometry = simulated_odometry(
             frames,
@@ -161,8 +153,8 @@ def evaluate(
     )
     acc = EvalAccumulator(float(cfg.grid.bev.mpp))
     fuse = int(cfg.sequence.frames) > 0 or int(cfg.sequence.future) > 0
-    floor_m = spread_floor(cfg.sequence.spread_floor_m)
-    sequence = Sequence(cfg, module.model, ds.frames) if fuse else None
+    predictor = Predictor(module.model, cfg)
+    sequence = Sequence(cfg, predictor, ds.frames) if fuse else None
     tokens: list[str] = []
     skipped: list[str] = []
 
@@ -171,8 +163,8 @@ def evaluate(
             return
         out, batch = done
         acc.update(out, batch)
-        if "confidence" in out:  # a model's own confidence replaces the one read off its iterates
-            acc.confidence[-1] = out["confidence"].detach().double().cpu().numpy()
+        # The predictor's confidence (the model's own where it has one) replaces the accumulator's.
+        acc.confidence[-1] = out["confidence"].detach().double().cpu().numpy()
         tokens.extend(batch["token"])
 
     with torch.inference_mode():
@@ -181,9 +173,9 @@ def evaluate(
             if "pose_gt" not in batch:
                 continue
             batch = {k: v.to(device) if isinstance(v, torch.Tensor) else v for k, v in batch.items()}
-            out = module(batch)
+            out = predictor.outputs(batch)
             if sequence is None:
-                update((with_spread(module.model, out, cfg.sequence.temperature, floor_m), batch))
+                update((out, batch))
             else:
                 update(sequence.push(out, batch, acc))
         if sequence is not None:
@@ -198,6 +190,7 @@ def evaluate(
             "scene": [scene_of[t] for t in tokens],
             "position_m": final.values("position_m").tolist(),
             "orientation_deg": final.values("orientation_deg").tolist(),
+            "confidence": np.concatenate(acc.confidence).tolist(),
         }
         if acc.change_pct:
             report["samples"]["along_heading_change_pct"] = np.concatenate(acc.change_pct).tolist()
@@ -223,7 +216,7 @@ def evaluate(
         }
     if "uncertainty" in report:
         # The floor to configure for 95 % within 2 std: today's and the extra one, in quadrature.
-        for axis, now in zip(("along", "across"), floor_m, strict=True):
+        for axis, now in zip(("along", "across"), predictor.spread_floor_m, strict=True):
             u = report["uncertainty"][axis]
             u["spread_floor_m"] = now
             u["floor_for_95_pct_m"] = math.hypot(now, u.pop("extra_floor_for_95_pct_m"))

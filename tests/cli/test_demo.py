@@ -30,8 +30,18 @@ def test_demo_end_to_end_on_a_reduced_sample_count(tmp_path, capsys, monkeypatch
         "--out",
         str(tmp_path / "out"),
     ]
+    from holo.inference import checkpoint as checkpoint_mod
+
+    reads = []
+    real_read = checkpoint_mod.read_checkpoint
+    monkeypatch.setattr(
+        checkpoint_mod, "read_checkpoint", lambda *a, **k: reads.append(a) or real_read(*a, **k)
+    )
     assert main(args) == 0
+    assert len(reads) == 1  # the checkpoint is read once, for the table and the figures alike
+    monkeypatch.setattr(checkpoint_mod, "read_checkpoint", real_read)
     text = capsys.readouterr().out
+    assert "confidence" in text  # the figure's sample, printed with its confidence and spread
     assert (
         "shipped model (camera BEV + exhaustive search" in text
         and "sequence of 8 past keyframes" in text

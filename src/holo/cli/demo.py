@@ -106,37 +106,25 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     root = demo_dataset(Path(args.data), args.scenes, (352, 198), args.duration, args.osm)
     print(f"[2/4] model: {ckpt}")
-    _, cfg = load_model(ckpt)
+    model, cfg = load_model(ckpt)  # read once: the evaluation and the figures share it
     OmegaConf.update(cfg, "data.dataroot", str(root))
     OmegaConf.update(cfg, "data.cache_dir", None)
     OmegaConf.update(cfg, "sequence.frames", args.sequence)
     print(
         f"[3/4] localizing the samples of {root} (priors ±{cfg.data.noise_m:g} m, ±{cfg.data.noise_deg:g}°)"
     )
-    report = evaluate(cfg, ckpt, split="all", limit=args.limit)
+    report = evaluate(cfg, ckpt, split="all", limit=args.limit, model=model)
     print(report_text(report, name=f"shipped model ({report['model']})"))
     write_json(report, out / "metrics.json")
     print(f"[4/4] figures -> {out}")
-    from holo.cli.main import main as holo_main
+    from holo.cli.localize import localize_sample
+    from holo.data.datamodule import build_dataset
 
+    ds = build_dataset(cfg, "all", train=False)
     n = report["n"]
     for i in range(min(args.figures, n)):
-        index = str(i * max(1, n // max(args.figures, 1)))
-        holo_main(
-            [
-                "localize",
-                "--checkpoint",
-                str(ckpt),
-                "--data",
-                str(root),
-                "--split",
-                "all",
-                "--sample",
-                index,
-                "--out",
-                str(out / f"localization_{int(index):03d}.png"),
-            ]
-        )
+        index = i * max(1, n // max(args.figures, 1))
+        localize_sample(model, cfg, ds, index, str(out / f"localization_{index:03d}.png"))
     print(
         f"done in {time.perf_counter() - t0:.0f} s: {out / 'metrics.json'} and {args.figures} figures in {out}"
     )

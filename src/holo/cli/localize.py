@@ -4,22 +4,17 @@ from __future__ import annotations
 
 import argparse
 import math
+from typing import Any
 
 from holo.errors import InputError
 
 
 def _localize(args: argparse.Namespace) -> int:
-    import torch
     from omegaconf import OmegaConf
 
     from holo.assets import shipped_checkpoint
-    from holo.config import grids
     from holo.data.datamodule import build_dataset
-    from holo.data.dataset import collate
     from holo.inference import load_model
-    from holo.inference.predictor import Predictor
-    from holo.metrics import pose_errors
-    from holo.viz.localization import localization_figure
 
     model, cfg = load_model(args.checkpoint or shipped_checkpoint())
     OmegaConf.update(cfg, "data.dataroot", args.data)
@@ -36,6 +31,21 @@ def _localize(args: argparse.Namespace) -> int:
         raise InputError(
             f"--sample {args.sample!r} is neither a sample token nor an index below {len(ds)} of split '{args.split}'"
         )
+    localize_sample(model, cfg, ds, index, args.out)
+    return 0
+
+
+def localize_sample(model: Any, cfg: Any, ds: Any, index: int, out_png: str | None = None) -> None:
+    """Localize sample ``index`` of dataset ``ds`` with a loaded ``model`` (config ``cfg``), print the
+    estimate, its errors, confidence and spread, and draw the figure to ``out_png``."""
+    import torch
+
+    from holo.config import grids
+    from holo.data.dataset import collate
+    from holo.inference.predictor import Predictor
+    from holo.metrics import pose_errors
+    from holo.viz.localization import localization_figure
+
     sample = ds[index]
     batch = collate([sample])
     predictor = Predictor(model, cfg)
@@ -59,15 +69,14 @@ def _localize(args: argparse.Namespace) -> int:
         along, across = pred.position_std_m[0]
         line += f", spread along / across the heading {along:.2f} / {across:.2f} m (1 std)"
     print(line)
-    if args.out:
+    if out_png:
         bev, map_grid = grids(cfg)
         e = pose_errors(est[None], gt[None])
         title = f"{ds.frames[index].token}: error {e.position_m[0]:.2f} m, {e.orientation_deg[0]:.2f}°"
         names = [c.name for c in ds.frames[index].cameras]
         iterations = any(s.startswith("HOLO iteration") for s in model.stage_names())
-        path = localization_figure(sample, out, bev, map_grid, names, args.out, title, iterations)
+        path = localization_figure(sample, out, bev, map_grid, names, out_png, title, iterations)
         print(f"  figure: {path}")
-    return 0
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -134,13 +134,15 @@ def evaluate(
     num_workers: int = 0,
     device: str = "cpu",
     limit: int | None = None,
+    model: torch.nn.Module | None = None,
 ) -> dict:
     """Run a checkpoint (or a weightless model, ``checkpoint=None``) over a split with fixed priors; returns
-    the report (see ``EvalAccumulator.report``)."""
+    the report (see ``EvalAccumulator.report``). ``model``: the checkpoint's model already loaded (with
+    ``cfg`` its config), so it is not read again."""
     if limit is not None and limit < 1:
         raise InputError(f"--limit must be >= 1, got {limit}")
     dev = resolve_device(device)
-    module = build_module(cfg, checkpoint).to(dev)
+    module = (build_module(cfg, checkpoint) if model is None else HoloModule(cfg, model=model).eval()).to(dev)
     ds = build_dataset(cfg, split, train=False)
     if limit:
         ds.frames = ds.frames[:limit]

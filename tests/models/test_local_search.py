@@ -32,10 +32,8 @@ def oracle_pyramid(readout: LocalSearchReadout, pose: torch.Tensor, levels: int 
     return pyr
 
 
-def make_readout(iterations: int = 6) -> LocalSearchReadout:
-    return LocalSearchReadout(
-        BEV, MAP, BEV.scaled(4), MAP.scaled(4), 8, 4, 2, iterations, 30.0, 9, 0.5, 0.0625
-    )
+def make_readout() -> LocalSearchReadout:
+    return LocalSearchReadout(BEV, MAP, BEV.scaled(4), MAP.scaled(4), 8, 4, 2, 30.0, 9, 0.5, 0.0625)
 
 
 def test_iterations_find_the_true_pose_from_a_distant_prior():
@@ -119,7 +117,7 @@ def test_search_readout_refuses_a_pose_head_and_an_even_yaw_count():
     with pytest.raises(ValueError, match="head 'homography'"):
         CorrelationEstimator(BEV, MAP, 8, corr_dim=8, encoder_width=8, head="pose", readout="search")
     with pytest.raises(ValueError, match="odd"):
-        LocalSearchReadout(BEV, MAP, BEV.scaled(4), MAP.scaled(4), 8, 4, 2, 6, 30.0, 8, 0.5, 0.1)
+        LocalSearchReadout(BEV, MAP, BEV.scaled(4), MAP.scaled(4), 8, 4, 2, 30.0, 8, 0.5, 0.1)
     with pytest.raises(ValueError, match="readout"):
         CorrelationEstimator(BEV, MAP, 8, corr_dim=8, encoder_width=8, readout="argmax")
 

@@ -62,6 +62,35 @@ def window_offsets(radius: int, device: torch.device | None = None) -> torch.Ten
     return torch.stack([du, dv], -1)
 
 
+def sample_windows(
+    pyramid: list[torch.Tensor], centres: torch.Tensor, radius: int, scale: float = 1.0
+) -> torch.Tensor:
+    """Sample every pyramid level in a (2r+1)^2 window around K centres per BEV cell.
+
+    Args:
+        pyramid: from ``correlation_pyramid``, [B*n, 1, H, W] per level: one map per BEV cell.
+        centres: [B*n, K, 2] continuous (u, v) positions on the level-0 map feature grid.
+        radius: window radius r, in pixels of each level (so coarser levels see farther).
+        scale: the window's step, in pixels of each level (1: every pixel).
+
+    Returns:
+        [B*n, K, levels * (2r+1)^2] correlations (rows dv, columns du), zero outside the map.
+    """
+    m, k, _ = centres.shape
+    win = window_offsets(radius, centres.device).reshape(1, 1, -1, 2) * scale
+    out = []
+    for level, corr in enumerate(pyramid):
+        h, w = corr.shape[-2:]
+        # grid_sample's [-1, 1] coordinates, formed on the small tensors before the one broadcast add.
+        to_unit = centres.new_tensor([2.0 / w, 2.0 / h])
+        norm = (centres[:, :, None] * (to_unit / 2**level) - 1) + win * to_unit
+        sampled = F.grid_sample(
+            corr, norm.to(corr.dtype), mode="bilinear", padding_mode="zeros", align_corners=False
+        )
+        out.append(sampled.view(m, k, -1))
+    return torch.cat(out, -1)
+
+
 def lookup(pyramid: list[torch.Tensor], coords: torch.Tensor, radius: int) -> torch.Tensor:
     """Sample every pyramid level in a window around ``coords``.
 
@@ -74,15 +103,5 @@ def lookup(pyramid: list[torch.Tensor], coords: torch.Tensor, radius: int) -> to
         [B, levels * (2r+1)^2, Hb, Wb] correlations, zero outside the map.
     """
     b, hb, wb, _ = coords.shape
-    offsets = window_offsets(radius, coords.device)
-    out = []
-    for level, corr in enumerate(pyramid):
-        h, w = corr.shape[-2:]
-        centre = coords.reshape(b * hb * wb, 1, 1, 2) / 2**level
-        pts = centre + offsets
-        norm = torch.stack([2 * pts[..., 0] / w - 1, 2 * pts[..., 1] / h - 1], -1)
-        sampled = F.grid_sample(
-            corr, norm.to(corr.dtype), mode="bilinear", padding_mode="zeros", align_corners=False
-        )
-        out.append(sampled.view(b, hb, wb, -1))
-    return torch.cat(out, -1).permute(0, 3, 1, 2)
+    samples = sample_windows(pyramid, coords.reshape(b * hb * wb, 1, 2), radius)
+    return samples.view(b, hb, wb, -1).permute(0, 3, 1, 2)

@@ -104,7 +104,6 @@ class CorrelationEstimator(nn.Module):
                 corr_dim,
                 radius,
                 levels,
-                iterations,
                 float(sc.yaw_span_deg),
                 int(sc.yaw_steps),
                 float(sc.decay),

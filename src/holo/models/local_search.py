@@ -26,12 +26,11 @@ import math
 from typing import NamedTuple
 
 import torch
-import torch.nn.functional as F
 from torch import nn
 
 from holo.geometry import GridSpec, apply_homography, homography_to_corners, relative_pose_to_homography
 from holo.geometry.se2 import SE2
-from holo.models.correlation import window_offsets
+from holo.models.correlation import sample_windows, window_offsets
 
 
 class SearchStep(NamedTuple):
@@ -57,7 +56,6 @@ class LocalSearchReadout(nn.Module):
         corr_dim: int,
         radius: int,
         levels: int,
-        iterations: int,
         yaw_span_deg: float,
         yaw_steps: int,
         decay: float,
@@ -73,7 +71,7 @@ class LocalSearchReadout(nn.Module):
         if not yaw_span_deg >= 0:
             raise ValueError(f"model.estimator.search.yaw_span_deg must be >= 0, got {yaw_span_deg}")
         self.bev, self.map_grid, self.bev_feat, self.map_feat = bev, map_grid, bev_feat, map_feat
-        self.radius, self.levels, self.iterations = radius, levels, iterations
+        self.radius, self.levels = radius, levels
         self.yaw_span = math.radians(yaw_span_deg)
         self.yaw_steps, self.decay, self.min_scale = yaw_steps, decay, min_scale
         # Which BEV cells to trust: a cell of empty ground correlates with any empty map cell.
@@ -143,18 +141,8 @@ class LocalSearchReadout(nn.Module):
     def _lookup(self, pyramid: list[torch.Tensor], x: torch.Tensor, s: float) -> torch.Tensor:
         """Window samples of every level around [B, K, n, 2] level-0 coordinates, offsets scaled by s."""
         b, k, n, _ = x.shape
-        win = window_offsets(self.radius, x.device).reshape(1, 1, -1, 2) * s
-        centres = x.permute(0, 2, 1, 3).reshape(b * n, k, 1, 2)
-        out = []
-        for level, corr in enumerate(pyramid):
-            hl, wl = corr.shape[-2:]
-            # corr is [B*n, 1, H, W]: one map per BEV cell; sample all yaws' windows of a cell at once.
-            # grid_sample's [-1, 1] coordinates, formed on the small tensors before the one broadcast add.
-            to_unit = x.new_tensor([2.0 / wl, 2.0 / hl])
-            norm = (centres * (to_unit / 2**level) - 1) + win * to_unit
-            smp = F.grid_sample(corr, norm, mode="bilinear", padding_mode="zeros", align_corners=False)
-            out.append(smp.view(b, n, k, -1))
-        return torch.cat(out, -1).permute(0, 2, 1, 3)
+        centres = x.permute(0, 2, 1, 3).reshape(b * n, k, 2)  # one correlation map per BEV cell
+        return sample_windows(pyramid, centres, self.radius, s).view(b, n, k, -1).permute(0, 2, 1, 3)
 
     @staticmethod
     def _mode_mean(

@@ -214,8 +214,10 @@ def test_sdmap_reads_back_with_the_recorded_drift(clear_dataset):
     true = np.concatenate([r.coords for r in world.roads])
     got = np.concatenate([r.coords for r in sd.roads])
     offset = (got - true).mean(0)
-    np.testing.assert_allclose(offset, loc["error_model"]["drift_m"], atol=0.05)
-    np.testing.assert_allclose(offset, [3.0, -2.0], atol=0.05)
+    # The mean of the per-node jitter (0.2 m each) over the nodes: 4 of its standard errors.
+    tol = 4 * 0.2 / np.sqrt(len(true))
+    np.testing.assert_allclose(offset, loc["error_model"]["drift_m"], atol=tol)
+    np.testing.assert_allclose(offset, [3.0, -2.0], atol=tol)
     resid = got - true - offset
     assert 0.1 < resid.std() < 0.3  # the recorded per-node jitter of 0.2 m
 

@@ -36,6 +36,9 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     """Yield a temporary path beside ``path`` (same suffix) to write to; it replaces ``path`` when the
     block completes and is removed when it raises."""
     path = Path(path)
+    existing = next(p for p in (path.parent.absolute(), *path.parent.absolute().parents) if p.exists())
+    if not existing.is_dir():
+        raise InputError(f"cannot write {path}: {existing} is not a directory")
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f"{path.suffix}", dir=path.parent)
     os.close(fd)
@@ -43,6 +46,11 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
         yield Path(tmp)
         os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
+    except OSError as exc:
+        if exc.filename not in (None, tmp):
+            raise
+        # A full disk (or the like) while writing: name the file the user asked for, not the temporary.
+        raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from exc
     finally:
         Path(tmp).unlink(missing_ok=True)
 

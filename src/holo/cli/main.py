@@ -30,6 +30,18 @@ COMMAND_MODULES: list[str] = [
 ]
 
 
+#: Commands that handle SIGTERM themselves (training: Lightning saves last.ckpt and stops).
+OWN_SIGTERM = ("train",)
+
+
+class _Terminated(BaseException):
+    """SIGTERM, raised where the process was, so cleanups run (not an Exception: nothing swallows it)."""
+
+
+def _terminate(signum: int, frame: object) -> None:
+    raise _Terminated
+
+
 class DefaultsFormatter(argparse.HelpFormatter):
     """Help that states every option's default (unless its text already does)."""
 
@@ -94,8 +106,14 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    # SIGTERM unwinds like Ctrl-C, so what a command writes is cleaned up (atomic writes' temporary
+    # files, staging folders). Not for training: Lightning's own handler saves last.ckpt there.
+    previous = None if args.command in OWN_SIGTERM else signal.signal(signal.SIGTERM, _terminate)
     try:
         return int(args.func(args) or 0)
+    except _Terminated:
+        print(f"holo {args.command}: stopped by SIGTERM", file=sys.stderr)
+        return 128 + signal.SIGTERM
     except HoloError as exc:
         print(f"holo {args.command}: error: {exc}", file=sys.stderr)
         return getattr(exc, "exit_code", 1)
@@ -108,6 +126,9 @@ def main(argv: list[str] | None = None) -> int:
         # What an interrupted command leaves is already cleaned up (staging folders, atomic writes).
         print(f"holo {args.command}: interrupted", file=sys.stderr)
         return 128 + signal.SIGINT
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

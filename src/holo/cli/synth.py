@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import importlib
 import re
-import signal
 import sys
 from dataclasses import replace
 
@@ -41,10 +40,6 @@ def _size(text: str) -> tuple[int, int]:
     if w <= 0 or h <= 0:
         raise argparse.ArgumentTypeError(f"image size '{text}' must be positive")
     return w, h
-
-
-def _terminate(signum: int, frame: object) -> None:
-    raise SystemExit(128 + signum)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -189,22 +184,18 @@ def run(args: argparse.Namespace) -> int:
         if args.procedural
         else from_osm(args.osm, args.seed)
     )
-    # SIGTERM unwinds like Ctrl-C, so the staging folder of an interrupted run is removed.
-    previous = signal.signal(signal.SIGTERM, _terminate)
-    try:
-        generate(
-            out,
-            source.world,
-            source.origin,
-            source.location,
-            cfg,
-            overwrite=args.overwrite,
-            world_info=source.info,
-            progress=not args.no_progress,
-            av2=av2,
-        )
-    finally:
-        signal.signal(signal.SIGTERM, previous)
+    # SIGTERM unwinds like Ctrl-C (holo.cli.main), so the staging folder of a stopped run is removed.
+    generate(
+        out,
+        source.world,
+        source.origin,
+        source.location,
+        cfg,
+        overwrite=args.overwrite,
+        world_info=source.info,
+        progress=not args.no_progress,
+        av2=av2,
+    )
     where = f" as Argoverse 2 ({av2.city})" if av2 else ""
     print(f"wrote {cfg.scenes} scenes of {source.location} to {out}{where}")
     return 0

@@ -21,7 +21,12 @@ CASES = [
     ("`--yaw nan`", [*RASTER, "--center", "0,0", "--yaw", "nan"], 1, "--yaw must be a finite"),
     ("a tile of 100 km", [*RASTER, "--center", "0,0", "--size-m", "100000"], 1, "over 16384 px a side"),
     ("`--center -30,40`", [*RASTER, "--center", "-30,40"], 0, ""),
-    ("an output inside a file", [*RASTER[:-1], "{tmp}/afile/t.png", "--center", "0,0"], 1, "afile is not a directory"),
+    (
+        "an output inside a file",
+        [*RASTER[:-1], "{tmp}/afile/t.png", "--center", "0,0"],
+        1,
+        "afile is not a directory",
+    ),
     (
         "`--image-size 10x10`",
         ["synth", "--procedural", "--out", "{tmp}/ds", "--image-size", "10x10"],

@@ -1,5 +1,5 @@
-# HOLO on nuScenes with the paper's sizes and recipe (HOLO-paper.tex Sec. 4.2; the authors'
-# train_cfg.json via shared/reference/facts.md). They are the defaults of holo's config schema
+# HOLO on nuScenes with the paper's sizes and recipe (the HOLO paper, CVPR 2026, Sec. 4.2; the
+# authors' published train_cfg.json). They are the defaults of holo's config schema
 # (src/holo/config/schema.py, keys in docs/model.md): BEV 64 m at 0.25 m/px and map 128 m at 0.5 m/px
 # (256 x 256 px each), 128x352 images from 6 cameras, +-30 m / +-30 deg priors, EfficientNet-B0 and
 # 23 depth bins (4-27 m), a ResNet-18 BEV encoder, the 5-stage VGG16 map encoder, 6 iterations of the

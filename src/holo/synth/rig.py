@@ -2,8 +2,8 @@
 Argoverse 2 (``av2_rig``: the seven ring cameras of one published log, see ``_AV2_54BC``).
 
 nuScenes extrinsics (sensor -> ego, rotation quaternion [w, x, y, z]) and intrinsics (fx = fy, cx, cy at
-1600x900) are the published nuScenes calibration (nuScenes, CC BY-NC-SA 4.0), as listed in
-../shared/reference/facts.md. Camera frames are OpenCV-like (x right, y down, z forward) and pixel
+1600x900) are the published nuScenes calibration (nuScenes, CC BY-NC-SA 4.0: the
+``calibrated_sensor`` table of v1.0-mini, https://www.nuscenes.org/). Camera frames are OpenCV-like (x right, y down, z forward) and pixel
 centres lie at integer coordinates, as in the nuScenes devkit's ``view_points``.
 """
 

@@ -14,7 +14,7 @@ AV2_STAMP := $(AV2_VENV)/.installed
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q -c constraints.txt torch==2.13.0
-	$(PY) -m pip install -q -c constraints.txt -e ".[dev,export,bench,synth,nuscenes,av2]"
+	$(PY) -m pip install -q -c constraints.txt -e ".[dev,export,synth,nuscenes,av2]"
 	touch $(STAMP)
 
 install: $(STAMP)

@@ -314,6 +314,30 @@ def test_a_damaged_map_cache_is_rebuilt(synth_root, tmp_path):
     assert all(path.stat().st_size > 100 for path in caches)
 
 
+def test_a_cache_that_cannot_be_written_warns_and_the_samples_are_the_same(
+    synth_root, tmp_path, monkeypatch, caplog
+):
+    """A full disk under the dataroot: the rasters are built in memory and used, the cache is skipped."""
+    import errno
+    import logging
+
+    from holo.osm.raster import CityRaster
+
+    root = tmp_path / "full"
+    shutil.copytree(synth_root, root, ignore=shutil.ignore_patterns("cache"))
+    reference = build_dataset(synth_config(synth_root), "val", train=False)[0]
+
+    def full(self, path):
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    monkeypatch.setattr(CityRaster, "save", full)
+    with caplog.at_level(logging.WARNING, logger="holo.data.maps"):
+        sample = build_dataset(synth_config(root), "val", train=False)[0]
+    torch.testing.assert_close(sample["map"], reference["map"])
+    assert "cannot cache the map raster at" in caplog.text and "No space left on device" in caplog.text
+    assert not list((root / "holo").glob("cache/*.npz"))
+
+
 @pytest.mark.parametrize(
     ("table", "content", "says"),
     [

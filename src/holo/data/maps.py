@@ -141,8 +141,16 @@ class MapProvider:
             else:
                 source, classes = osm, ("road", "building")
             raster = CityRaster.build(source, mpp, road_width_m=width, classes=classes)
-            self.cache_dir.mkdir(parents=True, exist_ok=True)
-            raster.save(path)
+            try:
+                self.cache_dir.mkdir(parents=True, exist_ok=True)
+                raster.save(path)
+            except OSError as exc:  # a full or read-only disk: the raster is built, only not kept
+                log.warning(
+                    "cannot cache the map raster at %s (%s): it is rebuilt by every run until "
+                    "data.cache_dir names a writable folder",
+                    path,
+                    exc.strerror or exc,
+                )
         self._rasters[key] = raster
         return raster
 

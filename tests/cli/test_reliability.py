@@ -101,7 +101,26 @@ CASES = [
             "{tmp}/s.png",
         ],
         1,
-        "data.noise_m must be >= 0",
+        "data.noise_m must be a finite number >= 0",
+    ),
+    (
+        "`data.noise_deg=nan` in eval",
+        [
+            "eval",
+            "configs/template_oracle.yaml",
+            "data.dataroot={root}",
+            "data.noise_deg=nan",
+            "--limit",
+            "1",
+        ],
+        1,
+        "data.noise_deg in [0, 180], got 30.0, nan",
+    ),
+    (
+        "`data.noise_m=inf` in eval",
+        ["eval", "configs/template_oracle.yaml", "data.dataroot={root}", "data.noise_m=inf", "--limit", "1"],
+        1,
+        "got inf, 30.0",
     ),
 ]
 

@@ -10,6 +10,7 @@ added key or a crash later.
 from __future__ import annotations
 
 import difflib
+import math
 from pathlib import Path
 from typing import Any
 
@@ -117,6 +118,15 @@ def from_container(saved: Any, source: str) -> DictConfig:
         return OmegaConf.merge(cfg, saved)
     except OmegaConfBaseException as exc:
         raise _error(exc, _all_keys(cfg), f"{source}: ") from exc
+
+
+def check_prior_noise(noise_m: float, noise_deg: float) -> None:
+    """``data.noise_m`` (>= 0) and ``data.noise_deg`` (in [0, 180]): the priors' range, which also sizes
+    the searches; NaN and inf are refused by name."""
+    if not (math.isfinite(noise_m) and noise_m >= 0 and math.isfinite(noise_deg) and 0 <= noise_deg <= 180):
+        raise InputError(
+            f"data.noise_m must be a finite number >= 0 and data.noise_deg in [0, 180], got {noise_m}, {noise_deg}"
+        )
 
 
 def grids(cfg: DictConfig) -> tuple[GridSpec, GridSpec]:

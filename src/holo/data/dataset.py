@@ -13,6 +13,7 @@ import torch
 from PIL import Image
 from torch.utils.data import Dataset
 
+from holo.config import check_prior_noise
 from holo.data.augment import AugmentConfig
 from holo.data.batch import camera_inputs, camera_transforms
 from holo.data.calibration import check_camera, check_pose
@@ -64,10 +65,7 @@ class SampleConfig:
             raise InputError(f"data.on_error must be 'raise' or 'skip', got {self.on_error!r}")
         if min(self.image_size) <= 0:
             raise InputError(f"data.image_size must be positive, got {self.image_size}")
-        if not (self.noise_m >= 0 and 0 <= self.noise_deg <= 180):
-            raise InputError(
-                f"data.noise_m must be >= 0 and data.noise_deg in [0, 180], got {self.noise_m}, {self.noise_deg}"
-            )
+        check_prior_noise(self.noise_m, self.noise_deg)
 
 
 def _truncated(data: bytes) -> bool:

@@ -15,7 +15,7 @@ import torch
 from omegaconf import DictConfig
 from torch import nn
 
-from holo.config import grids
+from holo.config import check_prior_noise, grids
 from holo.errors import InputError
 from holo.geometry import GridSpec
 from holo.models.bev import BEVPerception, build_bev, check_inputs
@@ -98,6 +98,7 @@ class HOLO(nn.Module):
 
 def build_model(cfg: DictConfig) -> nn.Module:
     """The model described by ``cfg`` (sections ``grid``, ``data``, ``model``)."""
+    check_prior_noise(float(cfg.data.noise_m), float(cfg.data.noise_deg))
     bev_grid, map_grid = grids(cfg)
     m = cfg.model
     name = m.name

@@ -274,3 +274,33 @@ def test_cache_serves_non_square_and_coarser_grids(helsinki, cache_5m, grid):
         inter += (direct & cached).sum(axis=(1, 2))
         union += (direct | cached).sum(axis=(1, 2))
     assert (inter / union >= 0.98).all(), inter / union
+
+
+def test_a_cache_write_that_fails_leaves_no_stray_traceback(monkeypatch):
+    """A full disk mid-write: the error propagates once, and the zip archive is closed with it (numpy's
+    savez leaves it to the garbage collector, which then printed a traceback about a closed file)."""
+    import errno
+    import gc
+    import io
+    import sys
+
+    from holo.osm.raster import _write_npz
+
+    class FullDisk(io.BytesIO):
+        def write(self, b):
+            if self.tell() + len(b) > 2000:
+                raise OSError(errno.ENOSPC, "No space left on device")
+            return super().write(b)
+
+    stray = []
+    monkeypatch.setattr(sys, "unraisablehook", stray.append)
+    # As in atomic_write: the file is closed while the error propagates (numpy's savez fails this).
+    with pytest.raises(OSError, match="No space left"), FullDisk() as f:
+        _write_npz(f, {"data": np.arange(10_000), "meta": np.array("{}")})
+    gc.collect()
+    assert stray == []
+    ok = io.BytesIO()
+    _write_npz(ok, {"data": np.arange(5), "meta": np.array("{}")})
+    ok.seek(0)
+    with np.load(ok) as z:  # what it writes is an .npz that numpy reads
+        assert z["data"].tolist() == [0, 1, 2, 3, 4] and str(z["meta"]) == "{}"

@@ -17,6 +17,7 @@ import warnings
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import BinaryIO
 
 import cv2
 import numpy as np
@@ -200,6 +201,15 @@ def _rasterize(
     return out
 
 
+def _write_npz(f: BinaryIO, arrays: dict[str, np.ndarray]) -> None:
+    """``np.savez_compressed`` into the open file ``f``, its archive closed even when a write fails (a
+    full disk): numpy's is left to the garbage collector, which then writes into the closed file."""
+    with zipfile.ZipFile(f, mode="w", compression=zipfile.ZIP_DEFLATED) as z:
+        for name, arr in arrays.items():
+            with z.open(f"{name}.npy", "w", force_zip64=True) as fid:
+                np.lib.format.write_array(fid, np.asanyarray(arr), allow_pickle=False)
+
+
 @dataclass(eq=False)
 class CityRaster:
     """A whole map rasterized once, north-up, from which rotated tiles are cut with one affine warp.
@@ -365,12 +375,13 @@ class CityRaster:
         # The 1 px road lines, concatenated, with each line's end index.
         road_xy = np.concatenate(self.road_lines) if self.road_lines else np.zeros((0, 2))
         road_ends = np.cumsum([len(line) for line in self.road_lines], dtype=np.int64)
-        atomic_write(
-            Path(path),
-            lambda f: np.savez_compressed(
-                f, data=self.data, road_xy=road_xy, road_ends=road_ends, meta=np.array(json.dumps(meta))
-            ),
-        )
+        arrays = {
+            "data": self.data,
+            "road_xy": road_xy,
+            "road_ends": road_ends,
+            "meta": np.array(json.dumps(meta)),
+        }
+        atomic_write(Path(path), lambda f: _write_npz(f, arrays))
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> CityRaster:

@@ -105,7 +105,7 @@ class Localizer:
         """Localize B rigs of N cameras: images [B?][N] of HxWx3 uint8 RGB (any size: they are resized
         and cropped exactly as in evaluation; smaller than the network input warns), intrinsics [B?, N, 3, 3] of those images, camera -> ego
         rotation [B?, N, 3, 3] and translation [B?, N, 3], prior [B?, 3] (x, y, yaw) in the map frame."""
-        return self._result(
+        return self.predictor.prediction(
             *self._run(images, intrinsics, sensor2ego_rot, sensor2ego_trans, prior, osm, origin)
         )
 
@@ -165,9 +165,6 @@ class Localizer:
             )
         batch = {key: v.to(self.device) for key, v in default_collate(samples).items()}
         return self.predictor.outputs(batch), priors
-
-    def _result(self, out: dict, priors: np.ndarray) -> Prediction:
-        return self.predictor.prediction(out, priors)
 
 
 class SequenceLocalizer:
@@ -254,5 +251,5 @@ class SequenceLocalizer:
         results = []
         for i, key in enumerate(keys):
             fused = self.fusion.outputs(pose[i : i + 1], margin[i : i + 1], spread[i : i + 1])
-            results.append((key, self.localizer._result(fused, self._priors.pop(key))))
+            results.append((key, self.localizer.predictor.prediction(fused, self._priors.pop(key))))
         return results

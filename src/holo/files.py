@@ -31,12 +31,18 @@ def _umask() -> int:
     return mask
 
 
+def nearest_existing(path: str | Path) -> Path:
+    """``path`` made absolute, or its nearest ancestor that exists (where a write to it would land)."""
+    path = Path(path).absolute()
+    return next(p for p in (path, *path.parents) if p.exists())
+
+
 @contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
     """Yield a temporary path beside ``path`` (same suffix) to write to; it replaces ``path`` when the
     block completes and is removed when it raises."""
     path = Path(path)
-    existing = next(p for p in (path.parent.absolute(), *path.parent.absolute().parents) if p.exists())
+    existing = nearest_existing(path.parent)
     if not existing.is_dir():
         raise InputError(f"cannot write {path}: {existing} is not a directory")
     path.parent.mkdir(parents=True, exist_ok=True)

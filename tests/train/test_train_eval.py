@@ -295,7 +295,16 @@ def test_run_directory_mixups_are_refused(trained, tmp_path):
     assert not (tmp_path / "fresh").exists() and not (tmp_path / "short").exists()
 
 
-def test_sigterm_saves_last_checkpoint_and_exits_143(synth_root, tmp_path, monkeypatch, capsys):
+@pytest.mark.parametrize(
+    ("signame", "code", "says"),
+    [("SIGTERM", 143, "stopped by SIGTERM at step 3"), ("SIGINT", 130, "interrupted at step 3")],
+    ids=["sigterm", "ctrl_c"],
+)
+def test_a_stop_signal_saves_last_checkpoint_and_resume_continues(
+    synth_root, tmp_path, monkeypatch, capsys, signame, code, says
+):
+    """SIGTERM (a batch scheduler) and Ctrl-C during step 3: the step finishes, last.ckpt is saved, the
+    exit code says which, and --resume continues to the end."""
     import os
     import signal
 
@@ -303,16 +312,21 @@ def test_sigterm_saves_last_checkpoint_and_exits_143(synth_root, tmp_path, monke
 
     from holo.train import trainer as trainer_mod
 
-    class TermAfter3(L.Callback):
+    signum = getattr(signal, signame)
+
+    class StopAt3(L.Callback):
         def on_before_backward(self, trainer, *args):
             if trainer.global_step == 2:
-                os.kill(os.getpid(), signal.SIGTERM)  # during step 3, as a batch scheduler would
+                os.kill(os.getpid(), signum)
 
     cfg_path = run_config(synth_root, tmp_path, steps=6, ckpt_every=100, val_every=100)
     build = trainer_mod.build_trainer
-    monkeypatch.setattr(trainer_mod, "build_trainer", lambda c, d: _with(build(c, d), TermAfter3()))
-    assert main(["train", str(cfg_path), "--run-dir", str(tmp_path / "run")]) == 143
-    assert "stopped by SIGTERM at step 3" in capsys.readouterr().err
+    monkeypatch.setattr(trainer_mod, "build_trainer", lambda c, d: _with(build(c, d), StopAt3()))
+    before = signal.getsignal(signal.SIGINT)
+    assert main(["train", str(cfg_path), "--run-dir", str(tmp_path / "run")]) == code
+    assert says in capsys.readouterr().err
+    if signum == signal.SIGINT:
+        assert signal.getsignal(signal.SIGINT) is before  # the handler is put back
     last = tmp_path / "run" / "checkpoints" / "last.ckpt"
     assert torch.load(last, weights_only=False)["global_step"] == 3
     monkeypatch.setattr(trainer_mod, "build_trainer", build)
@@ -349,34 +363,6 @@ def test_resume_from_a_damaged_last_checkpoint_falls_back_to_the_newest_step(syn
     assert "this ran" not in out.out
     assert "could run code" in out.err and "no step checkpoint in" in out.err
     assert len(out.err.strip().splitlines()) == 1
-
-
-def test_ctrl_c_saves_last_checkpoint_and_exits_130(synth_root, tmp_path, monkeypatch, capsys):
-    import os
-    import signal
-
-    import lightning as L
-
-    from holo.train import trainer as trainer_mod
-
-    class CtrlCAt3(L.Callback):
-        def on_before_backward(self, trainer, *args):
-            if trainer.global_step == 2:
-                os.kill(os.getpid(), signal.SIGINT)  # during step 3: the step finishes, then it stops
-
-    cfg_path = run_config(synth_root, tmp_path, steps=6, ckpt_every=100, val_every=100)
-    build = trainer_mod.build_trainer
-    monkeypatch.setattr(trainer_mod, "build_trainer", lambda c, d: _with(build(c, d), CtrlCAt3()))
-    before = signal.getsignal(signal.SIGINT)
-    assert main(["train", str(cfg_path), "--run-dir", str(tmp_path / "run")]) == 130
-    assert "interrupted at step 3" in capsys.readouterr().err
-    assert signal.getsignal(signal.SIGINT) is before  # the handler is put back
-    last = tmp_path / "run" / "checkpoints" / "last.ckpt"
-    assert torch.load(last, weights_only=False)["global_step"] == 3
-    monkeypatch.setattr(trainer_mod, "build_trainer", build)
-    assert main(["train", str(cfg_path), "--run-dir", str(tmp_path / "run"), "--resume"]) == 0
-    assert torch.load(last, weights_only=False)["global_step"] == 6
-    assert sorted(p.name for p in last.parent.iterdir()) == ["last.ckpt"]
 
 
 def test_sigterm_to_the_process_group_with_loader_workers_still_saves(synth_root, tmp_path):

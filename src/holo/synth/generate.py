@@ -16,6 +16,7 @@ from tqdm import tqdm
 
 from holo.data import synth_layout
 from holo.errors import InputError
+from holo.files import nearest_existing
 from holo.synth.annotate import CAR_SIZE, car_visibility, visibility_level
 from holo.synth.lighting import CONDITIONS, sample_lighting
 from holo.synth.nuscenes_writer import (
@@ -250,7 +251,7 @@ def estimated_bytes(cfg: SynthConfig, n_cameras: int) -> int:
 def check_disk(out: Path, cfg: SynthConfig, n_cameras: int, progress: bool = True) -> None:
     """Say how much the run will write and refuse it, before any work, where the disk lacks the room."""
     need = estimated_bytes(cfg, n_cameras)
-    where = next(p for p in (out.absolute(), *out.absolute().parents) if p.exists())
+    where = nearest_existing(out)
     free = shutil.disk_usage(where).free
     size = lambda n: f"{n / 1e9:.1f} GB" if n >= 1e9 else f"{n / 1e6:.1f} MB"  # noqa: E731
     if need > free:

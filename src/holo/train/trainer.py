@@ -158,22 +158,22 @@ def check_run_dir(run_dir: Path, resume: bool) -> None:
         )
 
 
-def resume_checkpoint(run_dir: Path) -> Path:
-    """What ``--resume`` continues from: ``last.ckpt`` or, where that cannot be read as a checkpoint
-    (damaged, or a pickle that could run code), the newest step checkpoint that can, with a warning."""
+def resume_checkpoint(run_dir: Path) -> tuple[Path, DictConfig]:
+    """What ``--resume`` continues from, with the config stored in it: ``last.ckpt`` or, where that
+    cannot be read as a checkpoint (damaged, or a pickle that could run code), the newest step
+    checkpoint that can, with a warning."""
     ckpts = run_dir / "checkpoints"
     try:
-        read_checkpoint(ckpts / "last.ckpt")
-        return ckpts / "last.ckpt"
+        return ckpts / "last.ckpt", read_checkpoint(ckpts / "last.ckpt")[1]
     except InputError as exc:
         problem = str(exc)
     for step in sorted(ckpts.glob("step*.ckpt"), reverse=True):
         try:
-            read_checkpoint(step)
+            saved = read_checkpoint(step)[1]
         except InputError:
             continue
         print(f"holo train: warning: {problem}; resuming from {step}", file=sys.stderr)
-        return step
+        return step, saved
     raise InputError(f"--resume: {problem}, and no step checkpoint in {ckpts} can be read either")
 
 
@@ -247,9 +247,9 @@ def _train(cfg: DictConfig, run_dir: Path, resume: bool) -> Path:
     last = run_dir / "checkpoints" / "last.ckpt"
     module = HoloModule(cfg)
     init = cfg.train.init_checkpoint
-    start = resume_checkpoint(run_dir) if resume and last.is_file() else None
-    if start is not None and cfg.train.scheduler == "onecycle":
-        before = read_checkpoint(start)[1].train.steps
+    start, saved = resume_checkpoint(run_dir) if resume and last.is_file() else (None, None)
+    if saved is not None and cfg.train.scheduler == "onecycle":
+        before = saved.train.steps
         if before != cfg.train.steps:
             raise InputError(
                 f"--resume: train.steps={cfg.train.steps}, but {start} was trained for {before} under the "

@@ -71,14 +71,13 @@ def stage_latency(model, batch, repeats: int) -> dict[str, float]:
             "map encoder": median_time(lambda: model.map_encoder(batch["map"]), repeats),
         }
         full = median_time(lambda: est(phi_bev, phi_map), repeats)
-        if hasattr(est, "iterations"):
-            n = est.iterations
-            est.iterations = 1
-            one = median_time(lambda: est(phi_bev, phi_map), repeats)
-            est.iterations = n
-            if n > 1:
-                out["estimator, per extra iteration"] = (full - one) / (n - 1)
-            out["estimator, 1 iteration"] = one
+        n = est.iterations
+        est.iterations = 1
+        one = median_time(lambda: est(phi_bev, phi_map), repeats)
+        est.iterations = n
+        if n > 1:
+            out["estimator, per extra iteration"] = (full - one) / (n - 1)
+        out["estimator, 1 iteration"] = one
         out[f"estimator, all {est.iterations} iterations"] = full
         out["whole model"] = median_time(lambda: model(batch), repeats)
     return out

@@ -52,7 +52,7 @@ def test_bench_times_the_exhaustive_search_of_template_orienternet_and_coarse_to
     for args, stage in (
         (["configs/template_oracle.yaml"], "exhaustive search"),
         (["configs/orienternet_synth_oracle.yaml"], "pose volume (all yaws x shifts)"),
-        (["configs/holo_synth_oracle.yaml", "model.coarse.enabled=true"], "coarse search"),
+        (["configs/holo_synth_oracle.yaml", "model.coarse.enabled=true"], "exhaustive search"),
     ):
         out = tmp_path / "b.json"
         assert (

@@ -6,7 +6,7 @@ from omegaconf import DictConfig, ListConfig, OmegaConf
 
 from holo.config import apply_overrides, from_container, grids, load_config, schema, yaml_chain
 from holo.errors import InputError
-from holo.models.template import DEFAULT_ROAD
+from holo.models.class_model import DEFAULT_ROAD
 
 
 @pytest.fixture

@@ -28,7 +28,6 @@ def test_camera_model_runs_in_onnxruntime_as_a_localizer(camera_checkpoint, synt
     shipped kind), through ``Localizer.from_onnx``: the same world poses as the torch Localizer."""
     from holo import Localizer
     from holo.data.datamodule import build_dataset
-    from holo.export import graph_kind
     from holo.inference.checkpoint import checkpoint_config
     from holo.osm import read_osm, resolve_origin
     from test_api import _inputs
@@ -40,7 +39,7 @@ def test_camera_model_runs_in_onnxruntime_as_a_localizer(camera_checkpoint, synt
     torch.manual_seed(0)
     model = build_model(cfg).eval()
     path = export_model(model, cfg, tmp_path / "camera.onnx")
-    assert graph_kind(model) == ("bev" if search else "poses")
+    assert model.graph_kind() == ("bev" if search else "poses")
     torch_loc, onnx_loc = Localizer(model, cfg), Localizer.from_onnx(path)
     ds = build_dataset(cfg, "val", train=False)
     imgs, k, r, t = _inputs(ds, 0)

@@ -24,8 +24,8 @@ from torch.utils.flop_counter import FlopCounterMode
 from holo.config import grids
 from holo.data.batch import camera_inputs
 from holo.geometry import SE2, homography_to_corners, relative_pose_to_homography
-from holo.models import build_model
-from holo.models.pose_volume import batch_prior_yaw
+from holo.inference.checkpoint import build_from_config
+from holo.models.kinds import LocalizationModel
 
 
 def synthetic_batch(cfg: DictConfig, device: torch.device, batch_size: int = 1) -> dict[str, torch.Tensor]:
@@ -120,7 +120,7 @@ def training_cost(cfg: DictConfig, batch_sizes: tuple[int, int] = (1, 2), bf16: 
     from holo.models import build_loss
 
     torch.manual_seed(0)
-    model = build_model(cfg).train()
+    model = build_from_config(cfg).train()
     loss_fn = build_loss(cfg)
     params = [p for p in model.parameters() if p.requires_grad]
     amp = torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16)
@@ -166,49 +166,13 @@ def estimate(cost: dict, batch_size: int, steps: int) -> dict:
 
 
 def stage_latency(
-    model: torch.nn.Module, batch: dict, device: torch.device, repeats: int, warmup: int
+    model: LocalizationModel, batch: dict, device: torch.device, repeats: int, warmup: int
 ) -> dict[str, float]:
-    """Median milliseconds of each stage of one forward pass, and of the whole model."""
-    from holo.models.correlation import correlation_pyramid
-
-    ms = lambda fn: 1e3 * median_seconds(fn, device, repeats, warmup)  # noqa: E731
-    out: dict[str, float] = {}
+    """Median milliseconds of each stage of one forward pass (the model's ``latency_stages``), and of
+    the whole model."""
     with torch.inference_mode():
-        if hasattr(model, "search"):  # the template matcher: BEV source, then the exhaustive search
-            prob, _ = model.bev_probabilities(batch)
-            out["exhaustive search"] = ms(lambda: model.search(prob, batch["map"], batch_prior_yaw(batch)))
-            out["whole model"] = ms(lambda: model(batch))
-            return out
-        bev = model.bev
-        if bev.mode == "camera":
-            images = batch["images"].flatten(0, 1)
-            out["image backbone"] = ms(lambda: bev.backbone(images))
-            feats = bev.backbone(images)
-            out["view transform"] = ms(lambda: bev.lift(feats, batch))
-            grid_feats = bev.lift(feats, batch)
-        else:
-            grid_feats = batch["bev_target"]
-        out["BEV encoder"] = ms(lambda: bev.seg_head(bev.encoder(grid_feats)))
-        out["map encoder"] = ms(lambda: model.map_encoder(batch["map"]))
-        phi_bev, _ = bev(batch)
-        phi_map, _ = model.map_encoder(batch["map"])
-        if hasattr(model, "volume"):  # learned exhaustive matching (orienternet)
-            out["pose volume (all yaws x shifts)"] = ms(
-                lambda: model.scores(phi_bev, phi_map, batch_prior_yaw(batch))
-            )
-            out["whole model"] = ms(lambda: model(batch))
-            return out
-        est = model.estimator
-        if hasattr(est, "encoder") and hasattr(est, "levels"):
-            out["correlation (encoder + volume)"] = ms(
-                lambda: correlation_pyramid(est.encoder(phi_bev), est.encoder(phi_map), est.levels)
-            )
-        if getattr(model, "coarse", None) is not None:
-            prob = batch["bev_target"] if bev.mode == "oracle" else torch.sigmoid(bev(batch)[1])
-            out["coarse search"] = ms(lambda: model.coarse.search(prob, batch["map"], batch_prior_yaw(batch)))
-        out["pose estimator (all iterations)"] = ms(lambda: est(phi_bev, phi_map))
-        out["whole model"] = ms(lambda: model(batch))
-    return out
+        stages = model.latency_stages(batch)
+        return {name: 1e3 * median_seconds(fn, device, repeats, warmup) for name, fn in stages.items()}
 
 
 def run_benchmark(
@@ -234,7 +198,7 @@ def run_benchmark(
         c = copy.deepcopy(cfg)
         OmegaConf.update(c, "model.estimator.iterations", n)
         torch.manual_seed(0)
-        model = build_model(c).to(dev).eval()
+        model = build_from_config(c).to(dev).eval()
         stages = stage_latency(model, batch, dev, repeats, warmup)
         run = {"stages_ms": stages, "fps": 1e3 / stages["whole model"]}
         if flops:

@@ -24,28 +24,12 @@ from holo.data.batch import CAMERA_KEYS
 from holo.errors import InputError
 from holo.files import atomic_path
 from holo.inference.onnx import CONFIG_KEY, KIND_KEY, OnnxModel
+from holo.models.kinds import LocalizationModel
 
 
-def graph_kind(model: nn.Module) -> str:
-    """``"poses"``: the graph computes the poses; ``"bev"``: the BEV logits, the search follows."""
-    if hasattr(model, "search"):  # model.name: template
-        if model.bev is None:
-            raise InputError(
-                "an oracle template matcher has no network to export (its input is the BEV masks)"
-            )
-        return "bev"
-    if getattr(model, "coarse", None) is not None and model.coarse_iterations == 0:
-        return "bev"
-    if not hasattr(model, "estimator"):
-        raise InputError(
-            f"ONNX export supports HOLO, HOLO-CA and the template matcher, not {type(model).__name__}"
-        )
-    return "poses"
-
-
-def graph_inputs(model: nn.Module) -> tuple[str, ...]:
-    bev = model.bev
-    if graph_kind(model) == "bev":
+def graph_inputs(model: LocalizationModel) -> tuple[str, ...]:
+    bev = model.bev_network()
+    if model.graph_kind() == "bev":
         return CAMERA_KEYS if bev.mode == "camera" else ()
     return (*CAMERA_KEYS, "map") if bev.mode == "camera" else ("map", "bev_target")
 
@@ -53,14 +37,14 @@ def graph_inputs(model: nn.Module) -> tuple[str, ...]:
 class ModelGraph(nn.Module):
     """The exported computation: positional tensors in ``graph_inputs`` order -> the outputs above."""
 
-    def __init__(self, model: nn.Module) -> None:
+    def __init__(self, model: LocalizationModel) -> None:
         super().__init__()
-        self.model, self.kind, self.keys = model, graph_kind(model), graph_inputs(model)
+        self.model, self.kind, self.keys = model, model.graph_kind(), graph_inputs(model)
 
     def forward(self, *tensors: torch.Tensor) -> tuple[torch.Tensor, ...]:
         batch = dict(zip(self.keys, tensors, strict=True))
         if self.kind == "bev":
-            return (self.model.bev(batch)[1],)
+            return (self.model.bev_network()(batch)[1],)
         out = self.model(batch)
         return tuple(torch.stack(out[k], 1) for k in ("corners", "pose_tile", "homography"))
 
@@ -69,7 +53,7 @@ def output_names(kind: str) -> tuple[str, ...]:
     return ("bev_logits",) if kind == "bev" else ("corners", "pose_tile", "homography")
 
 
-def export_model(model: nn.Module, cfg: DictConfig, path: str | Path, opset: int = 17) -> Path:
+def export_model(model: LocalizationModel, cfg: DictConfig, path: str | Path, opset: int = 17) -> Path:
     """Write ``model`` (eval mode) with its config to the ONNX file ``path``, atomically."""
     import onnx
 
@@ -102,7 +86,9 @@ def export_model(model: nn.Module, cfg: DictConfig, path: str | Path, opset: int
     return path
 
 
-def onnx_parity(model: nn.Module, cfg: DictConfig, path: str | Path, batch: int = 2) -> dict[str, float]:
+def onnx_parity(
+    model: LocalizationModel, cfg: DictConfig, path: str | Path, batch: int = 2
+) -> dict[str, float]:
     """Max |onnxruntime - PyTorch| of the final pose (metres, degrees) and corners (px) on a synthetic
     batch of another size than the exported one."""
     from holo.bench import synthetic_batch

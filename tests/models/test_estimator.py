@@ -4,7 +4,8 @@ import torch
 
 from holo.geometry import SE2, GridSpec, homography_to_corners, relative_pose_to_homography
 from holo.models.estimator import CorrelationEstimator
-from holo.models.homography_head import HomographyHead, prior_state
+from holo.models.homography_head import HomographyHead
+from holo.models.pose_state import prior_state
 
 # Cross-resolution, non-square grids: BEV 32 x 48 m at 0.5 m/px, map 96 x 64 m at 1 m/px.
 BEV = GridSpec.from_extent(32.0, 48.0, 0.5)

@@ -8,9 +8,9 @@ import torch
 
 from holo.geometry import SE2, GridSpec, apply_homography, relative_pose_to_homography
 from holo.models.estimator import CorrelationEstimator
-from holo.models.homography_head import prior_state
 from holo.models.local_search import LocalSearchReadout
 from holo.models.losses import readout_nll
+from holo.models.pose_state import prior_state
 
 BEV = GridSpec.from_extent(64.0, 64.0, 0.5)
 MAP = GridSpec.from_extent(128.0, 128.0, 1.0)

@@ -11,9 +11,11 @@ from model_batches import load_config, make_batch
 from holo.config import grids
 from holo.errors import InputError
 from holo.geometry import SE2, GridSpec, angle_diff, homography_to_relative_pose, relative_pose_to_homography
-from holo.inference import world_poses
+from holo.inference import build_from_config, world_poses
 from holo.models import build_loss, build_model
-from holo.models.template import ClassModel, TemplateMatcher
+from holo.models.class_model import ClassModel
+from holo.models.fit_search import fit_class_models
+from holo.models.template import TemplateMatcher
 
 #: Poses relative to the prior (forward m, left m, yaw rad), within ±30 m / ±30° of it.
 POSES = [(12.3, -20.6, 0.41), (-25.2, 8.7, -0.33), (3.4, 27.1, 0.05)]
@@ -116,8 +118,8 @@ def test_fitted_class_models_recover_the_world():
         road=ClassModel(bands_m=(2.0, 5.0), probs=(0.5, 0.5, 0.5), marginal=0.5),
         building=ClassModel(bands_m=(0.0,), probs=(0.5, 0.5), marginal=0.5),
     )
-    (road,), (building,) = TemplateMatcher(bev, map_grid, 30.0, 30.0, **bands).fit_class_models(
-        [_batch(World(4), bev, map_grid, POSES)]
+    (road,), (building,) = fit_class_models(
+        TemplateMatcher(bev, map_grid, 30.0, 30.0, **bands), [_batch(World(4), bev, map_grid, POSES)]
     )
     assert road.probs[0] > 0.95 and 0.2 < road.probs[1] < 0.8 and road.probs[2] < 0.05
     assert building.probs[0] > 0.9 and building.probs[1] < 0.05 and 0 < road.marginal < 0.5
@@ -222,7 +224,10 @@ def test_predicted_bev_of_a_camera_checkpoint(tmp_path):
     cfg = load_config(
         "template_oracle.yaml", **{"model.bev_input": "camera", "model.template.bev_checkpoint": str(ckpt)}
     )
-    model = build_model(cfg).eval()
+    with pytest.raises(InputError, match="bev_checkpoint"):  # the factory itself reads no file
+        build_model(cfg)
+    model = build_from_config(cfg).eval()
+    assert model.bev_network() is model.bev
     batch = make_batch(cfg, batch=1)
     with torch.no_grad():
         out = model(batch)
@@ -234,7 +239,7 @@ def test_predicted_bev_of_a_camera_checkpoint(tmp_path):
         **{"model.bev_input": "camera", "model.template.bev_checkpoint": str(ckpt), "grid.bev.mpp": 0.25},
     )
     with pytest.raises(InputError, match="BEV grid"):
-        build_model(wrong)
+        build_from_config(wrong)
 
 
 def test_evaluate_without_a_checkpoint(synth_root, tmp_path):
@@ -279,7 +284,7 @@ def test_range_rings_fit_a_blurred_far_bev_apart_and_equal_models_change_nothing
     blurred = dict(
         batch, bev_target=torch.where(near, batch["bev_target"], torch.full_like(batch["bev_target"], 0.3))
     )
-    road, building = matcher.fit_class_models([blurred])
+    road, building = fit_class_models(matcher, [blurred])
     assert road[0].probs[0] > 0.95 and road[0].probs[2] < 0.05
     assert all(abs(p - 0.3) < 0.02 for p in (*road[1].probs, *building[1].probs))
 
@@ -343,8 +348,8 @@ def test_occlusion_ignores_what_the_cameras_cannot_see():
     c = everything.scores(other["bev_target"], q)
     assert not torch.allclose(a[fin], c[fin], rtol=1e-3)
     # Class models fitted with occlusion count the pixels seen alone.
-    assert occluded.fit_class_models([other]) == occluded.fit_class_models([batch])
-    assert everything.fit_class_models([other]) != everything.fit_class_models([batch])
+    assert fit_class_models(occluded, [other]) == fit_class_models(occluded, [batch])
+    assert fit_class_models(everything, [other]) != fit_class_models(everything, [batch])
     out = occluded(other)  # the first pose is found from what is seen (the second is not, in this world)
     _check_found({"pose_tile": [out["pose_tile"][0][:1]]}, batch["pose_gt_tile"][:1], map_grid, 1.0)
     with pytest.raises(InputError, match="sensor2ego_trans"):

@@ -27,24 +27,27 @@ def _fit(args: argparse.Namespace) -> int:
     from holo.errors import InputError
     from holo.files import atomic_path
     from holo.inference import checkpoint_config, load_model, read_checkpoint
-    from holo.models.template import build_template, class_models_config
+    from holo.models.class_model import class_models_config
+    from holo.models.fit_search import fit_class_models
+    from holo.models.template import build_template
 
     cfg = apply_overrides(checkpoint_config(args.checkpoint), args.overrides)
     model, _ = load_model(args.checkpoint, cfg)
-    if not hasattr(model, "bev"):
-        raise InputError(f"{args.checkpoint}: fit-coarse needs a HOLO checkpoint (model.name=holo)")
+    bev = model.bev_network()
+    if bev is None:
+        raise InputError(f"{args.checkpoint}: fit-coarse needs a checkpoint with a BEV network")
     bev_grid, map_grid = grids(cfg)
-    matcher = build_template(cfg, bev_grid, map_grid, section="model.coarse", oracle=True)
+    matcher = build_template(cfg, bev_grid, map_grid, section="model.coarse")
     matcher.set_rings(tuple(args.rings_m))
-    if model.bev.mode == "camera":
-        matcher.bev = model.bev
+    if bev.mode == "camera":
+        matcher.bev = bev
     ds = build_dataset(cfg, args.split, train=False)
     step = max(1, len(ds.frames) // args.samples)
     ds.frames = ds.frames[::step][: args.samples]
     loader = DataLoader(ds, batch_size=4, shuffle=False, collate_fn=collate, num_workers=args.workers)
     with torch.inference_mode():
         batches = (b for b in tqdm(loader, desc="fit coarse stage", unit="batch") if "pose_gt" in b)
-        road, building = matcher.fit_class_models(batches)
+        road, building = fit_class_models(matcher, batches)
     section = {
         "enabled": True,
         "refine_iterations": args.refine_iterations,

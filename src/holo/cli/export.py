@@ -9,7 +9,7 @@ from holo.cli.args import count
 
 def _export(args: argparse.Namespace) -> int:
     from holo.errors import InputError
-    from holo.export import export_model, graph_kind, onnx_parity
+    from holo.export import export_model, onnx_parity
     from holo.inference import load_model, slim_checkpoint
 
     model, cfg = load_model(args.checkpoint)
@@ -23,7 +23,7 @@ def _export(args: argparse.Namespace) -> int:
     path = export_model(model, cfg, args.onnx, opset=args.opset)
     what = (
         "the network up to the BEV logits (the exhaustive search runs in PyTorch on them)"
-        if graph_kind(model) == "bev"
+        if model.graph_kind() == "bev"
         else "the whole network, inputs to poses"
     )
     print(f"wrote {path} ({path.stat().st_size / 2**20:.1f} MiB): {what}; config stored in the file")

@@ -1,5 +1,5 @@
-"""Checkpoints for inference, without Lightning: read one safely, recover its config, build its model,
-slim it for shipping."""
+"""Checkpoints for inference, without Lightning: read one safely, recover its config, build its model
+(or a config's model with the BEV network it names), slim it for shipping."""
 
 from __future__ import annotations
 
@@ -9,9 +9,13 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from torch import nn
 
+from holo.config import grids
 from holo.errors import InputError
 from holo.files import atomic_path, read_checkpoint
+from holo.geometry import GridSpec
 from holo.models import build_model
+from holo.models.bev import BEVPerception, build_bev
+from holo.models.kinds import LocalizationModel
 
 #: Config sections that must match between a checkpoint and the evaluation config. The grids and data
 #: settings may differ (e.g. the BEV resolution of the cross-resolution table): the weights do not
@@ -103,6 +107,56 @@ def load_model(
             "size in pixels): train a model for this grid, e.g. holo train CONFIG grid.bev.mpp=..."
         ) from exc
     return model.eval(), saved
+
+
+def load_bev(path: str, bev_grid: GridSpec, image_size: tuple[int, ...]) -> BEVPerception:
+    """The BEV perception part of a trained camera checkpoint, checked against this config's grid.
+
+    Only the ``model.bev.*`` weights are loaded (into the BEV module built from the checkpoint's own
+    config), so checkpoints whose pose estimator differs from today's code still serve.
+    """
+    if not Path(path).is_file():
+        raise InputError(f"model.template.bev_checkpoint {path} does not exist")
+    try:
+        ckpt, saved = read_checkpoint(path)
+    except InputError as exc:
+        raise InputError(f"model.template.bev_checkpoint: {exc}") from exc
+    state = ckpt["state_dict"]
+    if saved.model.name == "template" or saved.model.bev_input != "camera":
+        raise InputError(f"model.template.bev_checkpoint {path}: not a camera-BEV holo checkpoint")
+    if grids(saved)[0] != bev_grid:
+        raise InputError(
+            f"model.template.bev_checkpoint {path}: BEV grid {grids(saved)[0]} differs from {bev_grid}"
+        )
+    bev = build_bev(saved)
+    if tuple(bev.image_size) != tuple(image_size):
+        raise InputError(
+            f"model.template.bev_checkpoint {path}: image size {bev.image_size} differs from data.image_size {image_size}"
+        )
+    prefix = "model.bev."
+    weights = {
+        k[len(prefix) :]: v.float() if v.dtype == torch.float16 else v
+        for k, v in state.items()
+        if k.startswith(prefix)
+    }
+    try:
+        bev.load_state_dict(weights)
+    except RuntimeError as exc:
+        raise InputError(f"model.template.bev_checkpoint {path}: BEV weights do not fit: {exc}") from exc
+    for p in bev.parameters():
+        p.requires_grad_(False)
+    return bev.eval()
+
+
+def build_from_config(cfg: DictConfig) -> LocalizationModel:
+    """The untrained model of ``cfg``; a template matcher on a camera BEV gets the BEV network of its
+    ``model.template.bev_checkpoint``."""
+    bev = None
+    if cfg.model.name == "template" and cfg.model.template.bev_checkpoint:
+        if cfg.model.bev_input != "camera":
+            raise InputError("model.template.bev_checkpoint is a camera BEV: it needs model.bev_input=camera")
+        bev = load_bev(str(cfg.model.template.bev_checkpoint), grids(cfg)[0], tuple(cfg.data.image_size))
+    return build_model(cfg, template_bev=bev)
 
 
 def slim_checkpoint(src: str | Path, dst: str | Path, half: bool = True) -> Path:

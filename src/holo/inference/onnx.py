@@ -11,7 +11,8 @@ from omegaconf import DictConfig, OmegaConf
 
 from holo.config import from_container, grids
 from holo.errors import InputError
-from holo.models.pose_volume import batch_prior_yaw
+from holo.models.kinds import SEARCH_CALIBRATION
+from holo.models.pose_volume import PoseVolume, batch_prior_yaw
 from holo.models.template import margin_confidence
 
 #: The ONNX metadata keys ``holo.export`` writes: the experiment config (YAML) and the graph's kind.
@@ -50,7 +51,14 @@ class OnnxModel:
             from holo.models.template import build_template
 
             section = "model.template" if self.cfg.model.name == "template" else "model.coarse"
-            self.search = build_template(self.cfg, self.bev_grid, self.map_grid, section=section, oracle=True)
+            self.search = build_template(self.cfg, self.bev_grid, self.map_grid, section=section)
+
+    #: The search after a BEV graph is the one the torch model runs: its calibration too.
+    fusion_calibration = SEARCH_CALIBRATION
+
+    def estimate_volume(self) -> PoseVolume | None:
+        """The search after a BEV graph; None for a graph that computes the poses."""
+        return self.search
 
     def to(self, device: str | torch.device) -> OnnxModel:
         if torch.device(device).type != "cpu":

@@ -28,39 +28,15 @@ import torch.nn.functional as F
 
 from holo.errors import InputError
 from holo.geometry import SE2
-from holo.inference.onnx import OnnxModel
-from holo.models.estimator import stack_states
-from holo.models.homography_head import pose_state
-from holo.models.orienternet import OrienterNet
+from holo.models.kinds import VolumeSource
+from holo.models.pose_state import pose_state, stack_states
 from holo.models.pose_volume import PoseVolume
 from holo.models.template import margin_confidence
 
-#: (temperature, floor) where ``sequence.temperature`` / ``sequence.floor`` are not set, by what the
-#: volume holds. The search's log-likelihood ratios sum thousands of pixels as if independent, far too
-#: confident for a posterior (T and floor chosen on 15 training drives at K = 8, docs/benchmark.md); the
-#: learned matcher's ``log_volume`` is trained as a log-probability (its floor chosen the same way).
-SEARCH_CALIBRATION = (100.0, -60.0)
-LEARNED_CALIBRATION = (1.0, -20.0)
 
-
-def estimate_volume(model: Any) -> PoseVolume | None:
-    """The exhaustive search whose candidates a model's estimate is picked from (``pose_volume`` in its
-    output): a ``model.name: template`` model itself, HOLO's coarse stage without refinement, the
-    learned matcher's (``model.name: orienternet``) pose volume, or an ONNX BEV graph's search; None for
-    any other model."""
-    if isinstance(model, OrienterNet):
-        return model.volume
-    if isinstance(model, OnnxModel):  # a BEV graph with the search after it, or a pose graph
-        return model.search
-    volume = model if isinstance(model, PoseVolume) else getattr(model, "coarse", None)
-    if not isinstance(volume, PoseVolume) or getattr(model, "coarse_iterations", 0) != 0:
-        return None
-    return volume
-
-
-def search_volume(model: torch.nn.Module) -> PoseVolume:
-    """``estimate_volume``, refusing a model whose estimate is not picked from a pose volume."""
-    volume = estimate_volume(model)
+def search_volume(model: VolumeSource) -> PoseVolume:
+    """``model.estimate_volume()``, refusing a model whose estimate is not picked from a pose volume."""
+    volume = model.estimate_volume()
     if volume is None:
         raise InputError(
             "sequence.frames or sequence.future > 0 needs a model whose estimate is an exhaustive search (model.name="
@@ -70,11 +46,11 @@ def search_volume(model: torch.nn.Module) -> PoseVolume:
 
 
 def calibration(
-    model: torch.nn.Module, temperature: float | None = None, floor: float | None = None
+    model: VolumeSource, temperature: float | None = None, floor: float | None = None
 ) -> tuple[float, float]:
-    """The fusion's (temperature, floor): those given, the others the model's default
-    (``SEARCH_CALIBRATION``, or ``LEARNED_CALIBRATION`` for the learned matcher)."""
-    t, f = LEARNED_CALIBRATION if isinstance(model, OrienterNet) else SEARCH_CALIBRATION
+    """The fusion's (temperature, floor): those given, the others the model's
+    (``fusion_calibration``: the search's, or the learned matcher's)."""
+    t, f = model.fusion_calibration
     return float(t if temperature is None else temperature), float(f if floor is None else floor)
 
 
@@ -97,12 +73,15 @@ def with_floor(std: torch.Tensor, floor_m: tuple[float, float]) -> torch.Tensor:
 
 
 def with_spread(
-    model: Any, out: dict, temperature: float | None = None, floor_m: tuple[float, float] = (0.0, 0.0)
+    model: VolumeSource,
+    out: dict,
+    temperature: float | None = None,
+    floor_m: tuple[float, float] = (0.0, 0.0),
 ) -> dict:
     """A model's outputs with ``position_std_m`` [B, 2] (along, across its heading) where its estimate is
     picked from a pose volume: the spread of that volume's posterior at the fusion's temperature
     (``calibration``: the one given, or the model's), with the systematic ``floor_m`` (``with_floor``)."""
-    volume = estimate_volume(model)
+    volume = model.estimate_volume()
     if volume is None or "pose_volume" not in out or "position_std_m" in out:
         return out
     temperature, _ = calibration(model, temperature)

@@ -7,6 +7,7 @@ project's heading-up raster (docs/conventions.md): an ego point (forward f, left
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import torch
@@ -181,6 +182,19 @@ class BEVPerception(nn.Module):
             bev = self.lift(feats, batch)
         phi = self.encoder(bev)
         return phi, self.seg_head(phi)
+
+    def latency_stages(self, batch: dict[str, torch.Tensor]) -> dict[str, Callable[[], Any]]:
+        """The BEV's stages on ``batch`` as callables, for ``holo bench``."""
+        stages: dict[str, Callable[[], Any]] = {}
+        grid = batch.get("bev_target")
+        if self.mode == "camera":
+            images = batch["images"].flatten(0, 1)
+            feats = self.backbone(images)
+            grid = self.lift(feats, batch)
+            stages["image backbone"] = lambda: self.backbone(images)
+            stages["view transform"] = lambda: self.lift(feats, batch)
+        stages["BEV encoder"] = lambda: self.seg_head(self.encoder(grid.float()))
+        return stages
 
 
 def check_inputs(

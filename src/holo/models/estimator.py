@@ -10,6 +10,8 @@ estimate. Only the head runs per iteration, which is why the marginal cost of an
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any
 
 import torch
 from torch import nn
@@ -17,16 +19,10 @@ from torch import nn
 from holo.config.schema import DataSection, EstimatorSection, SearchReadoutSection
 from holo.geometry import GridSpec, apply_homography
 from holo.models.correlation import SiameseEncoder, correlation_pyramid, lookup
-from holo.models.homography_head import (
-    HomographyHead,
-    PoseState,
-    float32_region,
-    pose_state,
-    prior_state,
-    state_from_corners,
-)
-from holo.models.local_search import LocalSearchReadout, SearchStep
+from holo.models.homography_head import HomographyHead, state_from_corners
+from holo.models.local_search import LocalSearchReadout
 from holo.models.pose_head import PoseHead
+from holo.models.pose_state import PoseState, float32_region, pose_state, prior_state, stack_states
 
 #: How the looked-up correlation becomes the next estimate: the paper's CNN regression of the corner
 #: displacement, or holo's scored local search over pose offsets (``holo.models.local_search``).
@@ -34,23 +30,6 @@ READOUTS = ("regression", "search")
 
 #: Correlation features are computed at 1/4 of the BEV and map grids (paper, Sec. 3.4).
 FEATURE_STRIDE = 4
-
-
-def stack_states(
-    states: list[PoseState], steps: list[SearchStep] | None = None
-) -> dict[str, list[torch.Tensor]]:
-    """Per-iteration estimates (and a local search's scored candidates) -> the model's output lists."""
-    out = {
-        "pose_tile": [s.pose for s in states],
-        "homography": [s.h for s in states],
-        "corners": [s.corners for s in states],
-        "valid": [s.valid for s in states],
-    }
-    if steps:
-        out["readout_logits"] = [s.logits for s in steps]
-        out["readout_poses"] = [s.poses for s in steps]
-        out["readout_spacing"] = [s.spacing for s in steps]
-    return out
 
 
 class CorrelationEstimator(nn.Module):
@@ -125,6 +104,15 @@ class CorrelationEstimator(nn.Module):
         uv = apply_homography(h, self.centres.expand(h.shape[0], -1, -1))
         uv = uv * (self.map_feat.width / self.map_grid.width)
         return uv.view(h.shape[0], self.bev_feat.height, self.bev_feat.width, 2)
+
+    def latency_stages(self, phi_bev: torch.Tensor, phi_map: torch.Tensor) -> dict[str, Callable[[], Any]]:
+        """The correlation volume and the iterations as callables, for ``holo bench``."""
+        return {
+            "correlation (encoder + volume)": lambda: correlation_pyramid(
+                self.encoder(phi_bev), self.encoder(phi_map), self.levels
+            ),
+            "pose estimator (all iterations)": lambda: self(phi_bev, phi_map),
+        }
 
     def forward(
         self,

@@ -9,6 +9,7 @@ as a coarse stage in front of HOLO's iterations (coarse-to-fine, holo's own),
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import torch
@@ -19,18 +20,19 @@ from holo.config import check_prior_noise, grids
 from holo.errors import InputError
 from holo.geometry import GridSpec
 from holo.models.bev import BEVPerception, build_bev, check_inputs
-from holo.models.estimator import CorrelationEstimator, stack_states
+from holo.models.estimator import CorrelationEstimator
 from holo.models.holo_ca import CrossAttentionEstimator
-from holo.models.homography_head import pose_state
+from holo.models.kinds import LocalizationModel
 from holo.models.map_encoder import MapEncoder
 from holo.models.orienternet import build_orienternet
-from holo.models.pose_volume import batch_prior_yaw
-from holo.models.template import build_template, margin_confidence
+from holo.models.pose_state import pose_state, stack_states
+from holo.models.pose_volume import PoseVolume, batch_prior_yaw
+from holo.models.template import TemplateMatcher, build_template, margin_confidence
 
 MODEL_NAMES = ("holo", "holo_ca", "template", "orienternet")
 
 
-class HOLO(nn.Module):
+class HOLO(LocalizationModel):
     """BEV perception + map encoder + pose estimator; ``forward(batch)`` -> the output dict of docs/model.md."""
 
     def __init__(
@@ -39,7 +41,7 @@ class HOLO(nn.Module):
         map_encoder: MapEncoder,
         estimator: nn.Module,
         grids: tuple[GridSpec, GridSpec],
-        coarse: nn.Module | None = None,
+        coarse: TemplateMatcher | None = None,
         coarse_iterations: int | None = None,
     ):
         super().__init__()
@@ -51,19 +53,46 @@ class HOLO(nn.Module):
     def check_batch(self, batch: dict[str, torch.Tensor]) -> None:
         check_inputs(batch, self.bev, self.bev_grid, self.map_grid)
 
+    def bev_network(self) -> BEVPerception:
+        return self.bev
+
+    def exhaustive_search(self) -> TemplateMatcher | None:
+        return self.coarse
+
+    def searches_only(self) -> bool:
+        """Whether the search's estimate is final (a coarse stage and no refinement iteration)."""
+        return self.coarse is not None and self.coarse_iterations == 0
+
+    def estimate_volume(self) -> PoseVolume | None:
+        return self.coarse if self.searches_only() else None
+
+    def graph_kind(self) -> str:
+        return "bev" if self.searches_only() else "poses"
+
+    def latency_stages(self, batch: dict) -> dict[str, Callable[[], Any]]:
+        bev, stages = self.bev, self.bev.latency_stages(batch)
+        phi_bev, bev_logits = bev(batch)
+        yaw = batch_prior_yaw(batch)
+        if self.coarse is not None:
+            prob = batch["bev_target"] if bev.mode == "oracle" else torch.sigmoid(bev_logits)
+            stages["exhaustive search"] = lambda: self.coarse.search(prob, batch["map"], yaw)
+        if not self.searches_only():
+            stages["map encoder"] = lambda: self.map_encoder(batch["map"])
+            phi_map, _ = self.map_encoder(batch["map"])
+            stages |= self.estimator.latency_stages(phi_bev, phi_map)
+        return stages | {"whole model": lambda: self(batch)}
+
     def stage_names(self) -> list[str]:
-        """What produced each entry of ``pose_tile`` in eval mode, in order."""
-        if self.coarse is not None and self.coarse_iterations == 0:
+        if self.searches_only():
             return ["exhaustive search"]
         n = self.estimator.iterations if self.coarse_iterations is None else self.coarse_iterations
         return [f"HOLO iteration {i + 1}" for i in range(n)]
 
     def describe(self) -> str:
-        """The stages that run, in words (e.g. 'camera BEV + exhaustive search + 2 HOLO iterations')."""
         parts = [f"{self.bev.mode} BEV"]
         if self.coarse is not None:
             parts.append("exhaustive search")
-        n = 0 if self.coarse is not None and self.coarse_iterations == 0 else len(self.stage_names())
+        n = 0 if self.searches_only() else len(self.stage_names())
         if n:
             parts.append(f"{n} HOLO iteration{'s' if n > 1 else ''} ({self.estimator.readout} readout)")
         return " + ".join(parts)
@@ -78,7 +107,7 @@ class HOLO(nn.Module):
             prob = batch["bev_target"] if self.bev.mode == "oracle" else torch.sigmoid(bev_logits.detach())
             volume = self.coarse.search_scores(prob.float(), batch["map"], batch_prior_yaw(batch))
             init, score, margin = self.coarse.refine(volume)
-        if init is not None and self.coarse_iterations == 0 and not self.training:
+        if init is not None and self.searches_only() and not self.training:
             # The search's estimate is final: the map encoder and estimator would run for nothing. The
             # map belief reported is the search's, as for model.name=template.
             out: dict[str, Any] = stack_states([pose_state(init, self.bev_grid, self.map_grid)])
@@ -96,8 +125,11 @@ class HOLO(nn.Module):
         return out
 
 
-def build_model(cfg: DictConfig) -> nn.Module:
-    """The model described by ``cfg`` (sections ``grid``, ``data``, ``model``)."""
+def build_model(cfg: DictConfig, template_bev: BEVPerception | None = None) -> LocalizationModel:
+    """The model described by ``cfg`` (sections ``grid``, ``data``, ``model``), untrained. A template
+    matcher on a camera BEV (``model.name: template``, ``model.bev_input: camera``) takes that BEV
+    network as ``template_bev`` (``holo.inference.build_from_config`` loads it from
+    ``model.template.bev_checkpoint``): this factory reads no file."""
     check_prior_noise(float(cfg.data.noise_m), float(cfg.data.noise_deg))
     bev_grid, map_grid = grids(cfg)
     m = cfg.model
@@ -105,7 +137,15 @@ def build_model(cfg: DictConfig) -> nn.Module:
     if name not in MODEL_NAMES:
         raise InputError(f"config field 'model.name' is {name!r}, expected one of {list(MODEL_NAMES)}")
     if name == "template":  # non-learned exhaustive search (holo.models.template)
-        return build_template(cfg, bev_grid, map_grid)
+        mode = m.bev_input
+        if mode not in ("camera", "oracle"):
+            raise InputError(f"config field 'model.bev_input' is {mode!r}, expected 'camera' or 'oracle'")
+        if (mode == "camera") != (template_bev is not None):
+            raise InputError(
+                "model.name=template: model.bev_input=camera matches the BEV of a camera checkpoint "
+                "(model.template.bev_checkpoint), oracle takes none"
+            )
+        return build_template(cfg, bev_grid, map_grid, bev=template_bev)
     dim = cfg.model.feature_dim
     n_classes = m.n_classes
     bev = build_bev(cfg)
@@ -159,7 +199,7 @@ def build_model(cfg: DictConfig) -> nn.Module:
         raise InputError(f"config: {exc}") from exc
     coarse, refine = None, None
     if name == "holo" and m.coarse.enabled:
-        coarse = build_template(cfg, bev_grid, map_grid, section="model.coarse", oracle=True)
+        coarse = build_template(cfg, bev_grid, map_grid, section="model.coarse")
         refine = m.coarse.refine_iterations
         if refine is not None and not 0 <= int(refine) <= estimator.iterations:
             raise InputError(

@@ -14,6 +14,8 @@ so BEV and map tokens of different resolutions share one positional scale.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any
 
 import torch
 import torch.nn.functional as F
@@ -21,9 +23,9 @@ from torch import nn
 
 from holo.config.schema import CrossAttentionSection, DataSection, EstimatorSection
 from holo.geometry import GridSpec, apply_homography, homography_to_corners, homography_to_relative_pose
-from holo.models.estimator import stack_states
-from holo.models.homography_head import HomographyHead, PoseState, float32_region, prior_state
+from holo.models.homography_head import HomographyHead
 from holo.models.pose_head import PoseHead
+from holo.models.pose_state import PoseState, float32_region, prior_state, stack_states
 
 
 def metric_position_encoding(grid: GridSpec, dim: int, max_extent_m: float) -> torch.Tensor:
@@ -150,6 +152,10 @@ class CrossAttentionEstimator(nn.Module):
         if (hm, wm) != (hb, wb):  # the decoder needs both on one grid; resample the map tokens to the BEV's
             m = F.interpolate(m, size=(hb, wb), mode="bilinear", align_corners=False)
         return torch.cat([b, m], 1)
+
+    def latency_stages(self, phi_bev: torch.Tensor, phi_map: torch.Tensor) -> dict[str, Callable[[], Any]]:
+        """The iterations as a callable, for ``holo bench``."""
+        return {"pose estimator (all iterations)": lambda: self(phi_bev, phi_map)}
 
     def forward(self, phi_bev: torch.Tensor, phi_map: torch.Tensor) -> dict[str, list[torch.Tensor]]:
         prior = prior_state(self.bev, self.map_grid, phi_bev.shape[0], phi_bev.device)

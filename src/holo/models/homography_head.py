@@ -8,51 +8,12 @@ pixels) before the DLT. All geometry runs in float32 with autocast disabled.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 import torch
 from torch import nn
 
-from holo.geometry import (
-    SE2,
-    GridSpec,
-    dlt,
-    homography_to_corners,
-    homography_to_relative_pose,
-    relative_pose_to_homography,
-)
-
-
-class PoseState(NamedTuple):
-    """One estimate: H [B,3,3] (BEV px -> map px), corners [B,4,2], pose [B,3] (tile frame), valid [B]."""
-
-    h: torch.Tensor
-    corners: torch.Tensor
-    pose: torch.Tensor
-    valid: torch.Tensor
-
-
-def float32_region(ref: torch.Tensor) -> torch.autocast:
-    """An autocast-disabled context, so coordinate maths stays float32 inside bf16/fp16 training."""
-    return torch.autocast(device_type=ref.device.type, enabled=False)
-
-
-def prior_state(bev: GridSpec, map_grid: GridSpec, batch: int, device: torch.device) -> PoseState:
-    """The initial estimate: the prior itself (identity relative pose)."""
-    rel = SE2.identity(batch, dtype=torch.float32).to(device)
-    with float32_region(rel.data):
-        h = relative_pose_to_homography(rel, bev, map_grid)
-        corners = homography_to_corners(h, bev.corners_px(device=device))
-    return PoseState(h, corners, rel.data, torch.ones(batch, dtype=torch.bool, device=device))
-
-
-def pose_state(pose: torch.Tensor, bev: GridSpec, map_grid: GridSpec) -> PoseState:
-    """The estimate of a given relative pose [B, 3] (tile frame), e.g. a coarse stage's."""
-    with float32_region(pose):
-        rel = SE2(pose.float())
-        h = relative_pose_to_homography(rel, bev, map_grid)
-        corners = homography_to_corners(h, bev.corners_px(device=pose.device))
-    return PoseState(h, corners, rel.data, torch.ones(pose.shape[0], dtype=torch.bool, device=pose.device))
+from holo.geometry import GridSpec, dlt, homography_to_relative_pose
+from holo.models.pose_state import PoseState, float32_region
 
 
 class CorrelationDecoder(nn.Module):

@@ -16,6 +16,7 @@ parabolic sub-cell refinement. One estimate, so the output lists have one elemen
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import torch
@@ -27,6 +28,7 @@ from holo.config.schema import OrienterNetSection
 from holo.errors import InputError
 from holo.geometry import SE2, GridSpec, homography_to_corners, relative_pose_to_homography
 from holo.models.bev import BEVPerception, check_inputs
+from holo.models.kinds import LEARNED_CALIBRATION, LocalizationModel
 from holo.models.map_encoder import MapEncoder
 from holo.models.pose_volume import PoseVolume, batch_prior_yaw, volume_nll
 
@@ -34,7 +36,7 @@ from holo.models.pose_volume import PoseVolume, batch_prior_yaw, volume_nll
 CONFIDENCE_RADIUS_PX = 3
 
 
-class OrienterNet(nn.Module):
+class OrienterNet(LocalizationModel):
     """BEV perception + map encoder + exhaustive matching; ``forward(batch)`` -> docs/model.md outputs."""
 
     def __init__(
@@ -55,6 +57,23 @@ class OrienterNet(nn.Module):
         self.map_head = nn.Conv2d(feature_dim, match_dim, 1)
         self.log_temperature = nn.Parameter(torch.tensor(math.log(temperature)))
 
+    fusion_calibration = LEARNED_CALIBRATION
+
+    def bev_network(self) -> BEVPerception:
+        return self.bev
+
+    def estimate_volume(self) -> PoseVolume:
+        return self.volume
+
+    def latency_stages(self, batch: dict) -> dict[str, Callable[[], Any]]:
+        phi_bev, _ = self.bev(batch)
+        phi_map, _ = self.map_encoder(batch["map"])
+        return self.bev.latency_stages(batch) | {
+            "map encoder": lambda: self.map_encoder(batch["map"]),
+            "pose volume (all yaws x shifts)": lambda: self.scores(phi_bev, phi_map, batch_prior_yaw(batch)),
+            "whole model": lambda: self(batch),
+        }
+
     def check_batch(self, batch: dict[str, torch.Tensor]) -> None:
         check_inputs(batch, self.bev, self.bev_grid, self.map_grid)
 
@@ -74,11 +93,9 @@ class OrienterNet(nn.Module):
         )
 
     def stage_names(self) -> list[str]:
-        """What produced each entry of ``pose_tile``: the learned matcher's pose volume."""
         return ["learned matcher"]
 
     def describe(self) -> str:
-        """The stages that run, in words."""
         return f"{self.bev.mode} BEV + learned matcher"
 
     def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, Any]:

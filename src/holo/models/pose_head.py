@@ -11,7 +11,8 @@ import torch
 from torch import nn
 
 from holo.geometry import SE2, GridSpec, homography_to_corners, relative_pose_to_homography
-from holo.models.homography_head import CorrelationDecoder, PoseState, float32_region
+from holo.models.homography_head import CorrelationDecoder
+from holo.models.pose_state import PoseState, float32_region
 
 
 class PoseHead(nn.Module):

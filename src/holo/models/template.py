@@ -21,9 +21,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Iterable
-from dataclasses import dataclass
-from pathlib import Path
+from collections.abc import Callable
 from typing import Any
 
 import torch
@@ -31,56 +29,19 @@ import torch.nn.functional as F
 from omegaconf import DictConfig, OmegaConf
 from torch import nn
 
-from holo.config import grids
-from holo.config.schema import ClassModelSection, SearchSection, TemplateSection
+from holo.config.schema import SearchSection, TemplateSection
 from holo.data.batch import check_batch
 from holo.errors import InputError
-from holo.files import read_checkpoint
-from holo.geometry import GridSpec, apply_homography
+from holo.geometry import GridSpec
 from holo.geometry.visibility import camera_visibility
-from holo.models.bev import build_bev, check_inputs
-from holo.models.estimator import stack_states
-from holo.models.homography_head import pose_state
+from holo.models.bev import check_inputs
+from holo.models.class_model import DEFAULT_BUILDING, DEFAULT_ROAD, ClassModel, class_model_from_config
+from holo.models.kinds import LocalizationModel
+from holo.models.pose_state import pose_state, stack_states
 from holo.models.pose_volume import PoseVolume, batch_prior_yaw, volume_nll
 
 #: Clamp of probabilities before logs, so 0/1 oracle masks give finite logits.
 EPS = 1e-4
-
-
-@dataclass(frozen=True)
-class ClassModel:
-    """P(BEV class | map) as a step function of the distance to the map's pixels of that class.
-
-    ``probs[k]`` holds where the distance to the nearest map pixel is at most ``bands_m[k]`` (and more
-    than the previous band); ``probs[-1]`` beyond the last band. ``marginal`` is π, the null model.
-    """
-
-    bands_m: tuple[float, ...]
-    probs: tuple[float, ...]
-    marginal: float
-
-    def as_config(self) -> dict:
-        """The config section (``model.template.road`` etc.) that ``_class_model`` reads back."""
-        return {"bands_m": list(self.bands_m), "probs": list(self.probs), "marginal": self.marginal}
-
-    def __post_init__(self) -> None:
-        if len(self.probs) != len(self.bands_m) + 1:
-            raise InputError(
-                f"template class model: {len(self.bands_m)} bands need {len(self.bands_m) + 1} probs"
-            )
-        if any(b < 0 for b in self.bands_m) or list(self.bands_m) != sorted(self.bands_m):
-            raise InputError(f"template class model: bands_m must be increasing and >= 0, got {self.bands_m}")
-        if not all(0.0 < p < 1.0 for p in (*self.probs, self.marginal)):
-            raise InputError("template class model: probs and marginal must lie in (0, 1)")
-
-
-def _schema_model(section: ClassModelSection) -> ClassModel:
-    return ClassModel(tuple(section.bands_m), tuple(section.probs), float(section.marginal))
-
-
-#: The schema's class models (``holo.config.schema.SearchSection``), for the Python API's defaults.
-DEFAULT_ROAD = _schema_model(SearchSection().road)
-DEFAULT_BUILDING = _schema_model(SearchSection().building)
 
 
 def _disk_dilate(mask: torch.Tensor, radius_px: float) -> torch.Tensor:
@@ -93,7 +54,7 @@ def _disk_dilate(mask: torch.Tensor, radius_px: float) -> torch.Tensor:
     return (F.conv2d(mask, kernel[None, None], padding=r) > 0.5).to(mask.dtype)
 
 
-class TemplateMatcher(PoseVolume):
+class TemplateMatcher(PoseVolume, LocalizationModel):
     """Exhaustive BEV-to-map search; ``forward(batch)`` -> the output dict of docs/model.md.
 
     ``bev`` is None for the oracle (``batch['bev_target']`` as probabilities), else a BEV perception
@@ -224,51 +185,6 @@ class TemplateMatcher(PoseVolume):
         src = torch.cat([p, fp], 1)[:, None] * rings
         return self.prefilter(src.flatten(1, 2))
 
-    @torch.no_grad()
-    def fit_class_models(
-        self, batches: Iterable[dict[str, torch.Tensor]]
-    ) -> tuple[tuple[ClassModel, ...], tuple[ClassModel, ...]]:
-        """Maximum-likelihood ``probs`` and ``marginal`` of both classes for the current bands, one
-        model per range ring: ``(road models, building models)``.
-
-        Each batch needs ``map``, ``H_gt`` and ``bev_target`` (oracle) or the BEV model's inputs: the BEV is
-        projected into the tile at the true pose and its probability averaged per band over each ring
-        (over the pixels seen, with ``occlusion``).
-        """
-        n_rings = len(self.ring_models)
-        n_levels = [len(cm.bands_m) + 1 for cm in self.classes]
-        hits = [[torch.zeros(n, dtype=torch.float64) for n in n_levels] for _ in range(n_rings)]
-        count = [[torch.zeros(n, dtype=torch.float64) for n in n_levels] for _ in range(n_rings)]
-        g = self.map_grid
-        for batch in batches:
-            src = self._prefilter(self.bev_probabilities(batch)[0], self.footprint(batch))
-            uv = g.pixel_centers(torch.float64).reshape(1, -1, 2)
-            bev_uv = apply_homography(
-                torch.linalg.inv(batch["H_gt"].double()), uv.expand(src.shape[0], -1, -1)
-            )
-            b = self.bev_grid
-            norm = torch.stack([2 * bev_uv[..., 0] / b.width - 1, 2 * bev_uv[..., 1] / b.height - 1], -1)
-            vals = F.grid_sample(
-                src, norm.view(-1, g.height, g.width, 2).float(), align_corners=False
-            ).double()
-            level = self.band_levels(batch["map"][:, :2])
-            for r in range(n_rings):
-                p, fp = vals[:, 3 * r : 3 * r + 2], vals[:, 3 * r + 2]
-                for c in range(2):
-                    # p is probability x footprint already (zeros outside the ring); fp weighs partial cells.
-                    flat = level[:, c].flatten()
-                    hits[r][c] += torch.bincount(flat, p[:, c].flatten(), n_levels[c])
-                    count[r][c] += torch.bincount(flat, fp.flatten(), n_levels[c])
-        fitted: list[list[ClassModel]] = [[], []]
-        for r in range(n_rings):
-            for c, cm in enumerate(self.classes):
-                probs = (hits[r][c] / count[r][c].clamp(min=1e-9)).clamp(0.01, 0.99)
-                marginal = float((hits[r][c].sum() / count[r][c].sum().clamp(min=1e-9)).clamp(0.01, 0.99))
-                fitted[c].append(
-                    ClassModel(cm.bands_m, tuple(round(float(v), 3) for v in probs), round(marginal, 3))
-                )
-        return tuple(fitted[0]), tuple(fitted[1])
-
     def bev_probabilities(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
         """(probabilities [B, 2, Hb, Wb], logits) of the BEV being matched."""
         if self.bev is None:
@@ -376,12 +292,32 @@ class TemplateMatcher(PoseVolume):
         return camera_visibility(occluders, batch["sensor2ego_trans"][..., :2], self.bev_grid)
 
     def stage_names(self) -> list[str]:
-        """What produced each entry of ``pose_tile``: the search alone."""
         return ["exhaustive search"]
 
     def describe(self) -> str:
-        """The stages that run, in words."""
         return f"{'oracle' if self.bev is None else 'camera'} BEV + exhaustive search"
+
+    def bev_network(self) -> nn.Module | None:
+        return self.bev
+
+    def exhaustive_search(self) -> TemplateMatcher:
+        return self
+
+    def estimate_volume(self) -> PoseVolume:
+        return self
+
+    def graph_kind(self) -> str:
+        if self.bev is None:
+            raise InputError(
+                "an oracle template matcher has no network to export (its input is the BEV masks)"
+            )
+        return "bev"
+
+    def latency_stages(self, batch: dict) -> dict[str, Callable[[], Any]]:
+        prob, _ = self.bev_probabilities(batch)
+        stages = {} if self.bev is None else self.bev.latency_stages(batch)
+        stages["exhaustive search"] = lambda: self.search(prob, batch["map"], batch_prior_yaw(batch))
+        return stages | {"whole model": lambda: self(batch)}
 
     def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, Any]:
         self.check_batch(batch)
@@ -405,103 +341,24 @@ def margin_confidence(margin: torch.Tensor) -> torch.Tensor:
     return torch.where(torch.isinf(margin), torch.ones_like(margin), margin / (margin + 100.0))
 
 
-def _class_model(section: DictConfig) -> ClassModel | tuple[ClassModel, ...]:
-    """A class model, or one per range ring where ``probs`` holds a row per ring (``marginal`` a list)."""
-    bands = tuple(float(v) for v in section.bands_m)
-    probs, marginal = section.probs, section.marginal
-    if len(probs) and isinstance(probs[0], Iterable):
-        if not isinstance(marginal, Iterable) or len(marginal) != len(probs):
-            raise InputError("template class model: per-ring probs need one marginal per ring")
-        return tuple(
-            ClassModel(bands, tuple(float(v) for v in row), float(m))
-            for row, m in zip(probs, marginal, strict=True)
-        )
-    return ClassModel(bands, tuple(float(v) for v in probs), float(marginal))
-
-
-def class_models_config(models: tuple[ClassModel, ...]) -> dict:
-    """The config section of per-ring class models (one model: its plain ``as_config``)."""
-    if len(models) == 1:
-        return models[0].as_config()
-    return {
-        "bands_m": list(models[0].bands_m),
-        "probs": [list(m.probs) for m in models],
-        "marginal": [m.marginal for m in models],
-    }
-
-
-def _load_bev(path: str, bev_grid: GridSpec, image_size: tuple[int, ...]) -> nn.Module:
-    """The BEV perception part of a trained camera checkpoint, checked against this config's grid.
-
-    Only the ``model.bev.*`` weights are loaded (into the BEV module built from the checkpoint's own
-    config), so checkpoints whose pose estimator differs from today's code still serve.
-    """
-    if not Path(path).is_file():
-        raise InputError(f"model.template.bev_checkpoint {path} does not exist")
-    try:
-        ckpt, saved = read_checkpoint(path)
-    except InputError as exc:
-        raise InputError(f"model.template.bev_checkpoint: {exc}") from exc
-    state = ckpt["state_dict"]
-    if saved.model.name == "template" or saved.model.bev_input != "camera":
-        raise InputError(f"model.template.bev_checkpoint {path}: not a camera-BEV holo checkpoint")
-    if grids(saved)[0] != bev_grid:
-        raise InputError(
-            f"model.template.bev_checkpoint {path}: BEV grid {grids(saved)[0]} differs from {bev_grid}"
-        )
-    bev = build_bev(saved)
-    if tuple(bev.image_size) != tuple(image_size):
-        raise InputError(
-            f"model.template.bev_checkpoint {path}: image size {bev.image_size} differs from data.image_size {image_size}"
-        )
-    prefix = "model.bev."
-    weights = {
-        k[len(prefix) :]: v.float() if v.dtype == torch.float16 else v
-        for k, v in state.items()
-        if k.startswith(prefix)
-    }
-    try:
-        bev.load_state_dict(weights)
-    except RuntimeError as exc:
-        raise InputError(f"model.template.bev_checkpoint {path}: BEV weights do not fit: {exc}") from exc
-    for p in bev.parameters():
-        p.requires_grad_(False)
-    return bev.eval()
-
-
 def build_template(
     cfg: DictConfig,
     bev_grid: GridSpec,
     map_grid: GridSpec,
     section: str = "model.template",
-    oracle: bool = False,
+    bev: nn.Module | None = None,
 ) -> TemplateMatcher:
-    """The template matcher of ``cfg`` (keys under ``section``, ``model.bev_input``, ``data.noise_*``).
-
-    ``oracle=True`` builds the search alone, for a caller that supplies the BEV probabilities to
-    ``search`` (HOLO's coarse stage): no BEV source is read or loaded.
-    """
+    """The template matcher of ``cfg`` (keys under ``section``, ``data.noise_*``) matching the sigmoid of
+    ``bev``'s logits, or without ``bev`` the BEV probabilities it is given (the oracle's masks, or HOLO's
+    coarse stage, whose caller supplies them to ``search``)."""
     t = OmegaConf.select(cfg, section)
-    bev = None
-    if not oracle:
-        mode = cfg.model.bev_input
-        ckpt = t.bev_checkpoint
-        if mode not in ("camera", "oracle"):
-            raise InputError(f"config field 'model.bev_input' is {mode!r}, expected 'camera' or 'oracle'")
-        if (mode == "camera") != bool(ckpt):
-            raise InputError(
-                f"model.name=template: model.bev_input=camera needs {section}.bev_checkpoint, oracle takes none"
-            )
-        if ckpt:
-            image_size = tuple(cfg.data.image_size)
-            bev = _load_bev(str(ckpt), bev_grid, image_size)
     return TemplateMatcher(
         bev_grid,
         map_grid,
         cfg.data.noise_m,
         cfg.data.noise_deg,
-        road=_class_model(t.road),
-        building=_class_model(t.building),
+        road=class_model_from_config(t.road),
+        building=class_model_from_config(t.building),
         rings_m=tuple(t.rings_m),
         yaw_step_deg=t.yaw_step_deg,
         yaw_margin_deg=t.yaw_margin_deg,

@@ -11,7 +11,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from holo.config import from_container
 from holo.errors import HoloError, InputError
-from holo.inference import confidence_from_iterates, world_poses
+from holo.inference import build_from_config, confidence_from_iterates, world_poses
 from holo.metrics import (
     ALONG_HEADING_SHIFT_M,
     CHANGE_BANDS_PCT,
@@ -22,7 +22,7 @@ from holo.metrics import (
     floor_for_coverage,
     stratified,
 )
-from holo.models import build_loss, build_model
+from holo.models import build_loss
 from holo.models.pose_volume import batch_prior_yaw
 
 #: bev: camera BEV segmentation only (a cheaper first stage); search: the camera BEV trained through the
@@ -180,20 +180,19 @@ class HoloModule(L.LightningModule):
         cfg = cfg if isinstance(cfg, DictConfig) else from_container(cfg, "HoloModule config")
         self.save_hyperparameters({"cfg": OmegaConf.to_container(cfg, resolve=True)})
         self.cfg = cfg
-        self.model = build_model(cfg) if model is None else model
+        self.model = build_from_config(cfg) if model is None else model
         self.loss = build_loss(cfg)
         self.stage = cfg.train.stage
         if self.stage not in TRAIN_STAGES:
             raise InputError(
                 f"config field 'train.stage' is {self.stage!r}, expected one of {list(TRAIN_STAGES)}"
             )
-        if self.stage in BEV_STAGES and not (
-            hasattr(self.model, "bev") and getattr(self.model.bev, "mode", None) == "camera"
-        ):
+        bev = self.model.bev_network()
+        if self.stage in BEV_STAGES and (bev is None or bev.mode != "camera"):
             raise InputError(
                 f"train.stage={self.stage} trains camera BEV perception: it needs model.bev_input=camera"
             )
-        if self.stage == "search" and getattr(self.model, "coarse", None) is None:
+        if self.stage == "search" and self.model.exhaustive_search() is None:
             raise InputError(
                 "train.stage=search trains the BEV through the search: it needs model.coarse.enabled=true"
             )
@@ -221,13 +220,13 @@ class HoloModule(L.LightningModule):
         if self.stage in BEV_STAGES:
             # BEV segmentation alone: the pose terms (thousands, against ~300 for the weighted BCE)
             # would otherwise take most of the clipped gradient norm from the perception they share.
-            _, bev_logits = self.model.bev(batch)
+            _, bev_logits = self.model.bev_network()(batch)
             bce = self.loss.bce(bev_logits, batch["bev_target"])
             total = self.loss.lambda_sem * bce
             terms = {"bce_bev": bce.detach()}
             if self.stage == "search":
                 # The search's class models stay fixed; the BEV learns to rank the true pose first.
-                nll = self.model.coarse.posterior_nll(
+                nll = self.model.exhaustive_search().posterior_nll(
                     torch.sigmoid(bev_logits.float()),
                     batch["map"],
                     batch["pose_gt_tile"],

@@ -50,6 +50,20 @@ def test_localizer_matches_the_evaluation_pipeline(setup):
         out = loc.model(batch)
     ref = world_poses(batch["pose_prior"], out["pose_tile"][-1]).numpy()
     np.testing.assert_allclose(res.pose, ref, atol=1e-3)
+    # Latitude and longitude: back through the map's alignment to the metres, and (independently) the
+    # haversine distance from the origin is the distance in the map's tangent plane (to 0.5 %).
+    alignment = sd.alignment
+    lat, lon = res.lat_lon[0]
+    np.testing.assert_allclose(alignment.project(lon, lat), res.pose[0, :2], atol=1e-3)
+    p1, p2, dl = (
+        np.radians(alignment.lat0),
+        np.radians(lat - alignment.drift_deg[0]),
+        np.radians(lon - alignment.drift_deg[1] - alignment.lon0),
+    )
+    a = np.sin((p2 - p1) / 2) ** 2 + np.cos(p1) * np.cos(p2) * np.sin(dl / 2) ** 2
+    metres = 2 * 6371008.8 * np.arcsin(np.sqrt(a))
+    plane = np.hypot(*(res.pose[0, :2] - np.asarray(alignment.offset_m)))
+    assert abs(metres - plane) < 5e-3 * plane + 0.5  # a sphere against the WGS84 ellipsoid
     # Batched: two rigs at once give the same answers as one at a time.
     imgs1, k1, r1, t1 = _inputs(ds, 1)
     two = loc.localize(

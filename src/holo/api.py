@@ -18,7 +18,7 @@ from holo.data.maps import prior_tile
 from holo.errors import InputError
 from holo.inference import load_model, resolve_device
 from holo.inference.predictor import Prediction, Predictor
-from holo.osm import OSMMap, read_osm, resolve_origin
+from holo.osm import Alignment, OSMMap, read_osm, resolve_origin
 from holo.osm.raster import CityRaster
 
 
@@ -105,9 +105,8 @@ class Localizer:
         """Localize B rigs of N cameras: images [B?][N] of HxWx3 uint8 RGB (any size: they are resized
         and cropped exactly as in evaluation; smaller than the network input warns), intrinsics [B?, N, 3, 3] of those images, camera -> ego
         rotation [B?, N, 3, 3] and translation [B?, N, 3], prior [B?, 3] (x, y, yaw) in the map frame."""
-        return self.predictor.prediction(
-            *self._run(images, intrinsics, sensor2ego_rot, sensor2ego_trans, prior, osm, origin)
-        )
+        out, priors = self._run(images, intrinsics, sensor2ego_rot, sensor2ego_trans, prior, osm, origin)
+        return self.predictor.prediction(out, priors, self.map_raster(osm, origin).georeference())
 
     def _run(
         self,
@@ -182,7 +181,8 @@ class SequenceLocalizer:
     ) -> None:
         self.localizer = localizer
         self.fusion = localizer.predictor.fusion(frames, future, temperature, floor)
-        self._priors: dict[Hashable, np.ndarray] = {}  # the priors of keyframes pushed, not yet returned
+        # The priors and map alignments of keyframes pushed, not yet returned.
+        self._pending: dict[Hashable, tuple[np.ndarray, Alignment | None]] = {}
 
     def localize(
         self,
@@ -229,12 +229,12 @@ class SequenceLocalizer:
         check_pose(odo, "odometry")  # a NaN would drop the keyframe out of the fusion unseen
         if len(odo) != 1 or len(self.localizer._check("prior", prior, (3,))) != 1:
             raise InputError("a sequence localizes one rig at a time: prior and odometry must be [3]")
-        if key in self._priors:
+        if key in self._pending:
             raise InputError(f"keyframe key {key!r} is already pending in this sequence")
         out, prior_t = self.localizer._run(
             images, intrinsics, sensor2ego_rot, sensor2ego_trans, prior, osm, origin
         )
-        self._priors[key] = prior_t
+        self._pending[key] = (prior_t, self.localizer.map_raster(osm, origin).georeference())
         ready = self.fusion.push(
             key, drive, out["pose_volume"][0], torch.from_numpy(prior_t[0]), torch.from_numpy(odo[0])
         )
@@ -251,5 +251,6 @@ class SequenceLocalizer:
         results = []
         for i, key in enumerate(keys):
             fused = self.fusion.outputs(pose[i : i + 1], margin[i : i + 1], spread[i : i + 1])
-            results.append((key, self.localizer.predictor.prediction(fused, self._priors.pop(key))))
+            prior_t, alignment = self._pending.pop(key)
+            results.append((key, self.localizer.predictor.prediction(fused, prior_t, alignment)))
         return results

@@ -19,6 +19,7 @@ from omegaconf import DictConfig
 
 from holo.inference.poses import confidence_from_iterates, world_poses
 from holo.inference.sequence import SequenceFusion, calibration, search_volume, spread_floor, with_spread
+from holo.osm.align import Alignment
 
 
 @dataclass
@@ -39,6 +40,9 @@ class Prediction:
         position_std_m: [B, 2] standard deviation (m) of the position along and across the estimated
             heading: the pose volume's posterior spread with ``sequence.spread_floor_m`` added in
             quadrature; None for a model whose estimate is not picked from a pose volume.
+        lat_lon: [B, 2] the final position in WGS84 degrees (latitude, longitude), through the map's
+            ``holo.osm.Alignment`` (its drift and offset undone); None where the map frame is not
+            geo-referenced.
     """
 
     pose: np.ndarray
@@ -47,6 +51,7 @@ class Prediction:
     homography: np.ndarray
     confidence: np.ndarray
     position_std_m: np.ndarray | None = None
+    lat_lon: np.ndarray | None = None
 
 
 class Predictor:
@@ -68,11 +73,15 @@ class Predictor:
         return out
 
     @staticmethod
-    def prediction(out: dict[str, Any], priors: torch.Tensor | np.ndarray) -> Prediction:
-        """Completed outputs (``outputs``, or a fusion's) and their priors [B, 3] (world) -> ``Prediction``."""
+    def prediction(
+        out: dict[str, Any], priors: torch.Tensor | np.ndarray, alignment: Alignment | None = None
+    ) -> Prediction:
+        """Completed outputs (``outputs``, or a fusion's) and their priors [B, 3] (world) -> ``Prediction``;
+        with the map's ``alignment``, the position in latitude and longitude too."""
         prior = torch.as_tensor(np.asarray(priors), dtype=torch.float64)
         per_it = torch.stack([world_poses(prior, p.cpu()) for p in out["pose_tile"]], 1).numpy()
         spread = out.get("position_std_m")
+        lat_lon = None if alignment is None else alignment.unproject(per_it[:, -1, :2])[:, ::-1].copy()
         return Prediction(
             pose=per_it[:, -1],
             per_iteration=per_it,
@@ -80,6 +89,7 @@ class Predictor:
             homography=out["homography"][-1].double().cpu().numpy(),
             confidence=out["confidence"].double().cpu().numpy(),
             position_std_m=None if spread is None else spread.double().cpu().numpy(),
+            lat_lon=lat_lon,
         )
 
     def fusion(

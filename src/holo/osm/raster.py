@@ -28,6 +28,7 @@ from tqdm import tqdm
 from holo.errors import InputError
 from holo.files import atomic_write
 from holo.geometry import GridSpec
+from holo.osm.align import Alignment
 from holo.osm.classes import CLASSES
 from holo.osm.index import MapIndex, tile_footprint
 from holo.osm.reader import OSMMap
@@ -236,6 +237,16 @@ class CityRaster:
     tile_mpp: float
     alignment: dict | None = None  # the map's Alignment fields, for provenance
     road_lines: list[np.ndarray] = field(default_factory=list)  # [N, 2] world metres per 1 px road
+
+    def georeference(self) -> Alignment | None:
+        """The ``Alignment`` of the map's metric frame to WGS84, None for a raster without one."""
+        if not self.alignment:
+            return None
+        a = dict(self.alignment)
+        for key in ("drift_deg", "offset_m"):
+            if key in a:
+                a[key] = tuple(float(v) for v in a[key])
+        return Alignment(**a)
 
     def __post_init__(self) -> None:
         vector = self.road_width_m is None and "road" in self.classes

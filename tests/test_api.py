@@ -92,6 +92,8 @@ def test_localizer_bad_input(setup):
         loc.localize([i.astype(np.float32) for i in imgs], k, r, t, prior, lm.osm_path, lm.origin)
     with pytest.raises(InputError, match="origin"):
         loc.localize(imgs, k, r, t, prior, lm.osm_path)  # a file needs an origin to be aligned
+    with pytest.raises(InputError, match="prior uncertainty per query needs"):  # HOLO's iterations
+        loc.localize(imgs, k, r, t, prior, lm.osm_path, lm.origin, prior_noise=(5.0, 5.0))
 
 
 def test_localizer_refuses_calibration_and_priors_that_give_wrong_poses(setup):
@@ -229,6 +231,21 @@ def test_a_searching_model_reports_the_searchs_confidence(synth_root, tmp_path):
     assert res.per_iteration.shape == (1, 1, 3)
     assert np.isfinite(res.confidence).all() and 0 <= res.confidence[0] <= 1
     np.testing.assert_allclose(res.confidence, margin_confidence(out["search_margin"]).numpy(), rtol=1e-5)
+    # A prior uncertainty per query: the model's own range changes nothing; a smaller one keeps the
+    # estimate inside it (plus the search's margins), from the same search.
+    prior = sample["pose_prior"].numpy()
+    same = loc.localize(imgs, k, r, t, prior, sd, prior_noise=(cfg.data.noise_m, cfg.data.noise_deg))
+    np.testing.assert_allclose(same.pose, res.pose, atol=1e-6)
+    near = loc.localize(imgs, k, r, t, prior, sd, prior_noise=(2.0, 2.0))
+    margin = loc.cfg.model.coarse
+    d = near.pose[0, :2] - prior[:2]
+    assert np.abs(d).max() <= 2.0 + margin.translation_margin_m + 1.0  # + sub-pixel refinement
+    yaw = np.degrees(np.angle(np.exp(1j * (near.pose[0, 2] - prior[2]))))
+    assert abs(yaw) <= 2.0 + margin.yaw_margin_deg + margin.yaw_step_deg
+    with pytest.raises(InputError, match=r"within the model's search range of 30 m \(data.noise_m\)"):
+        loc.localize(imgs, k, r, t, prior, sd, prior_noise=(31.0, 2.0))
+    with pytest.raises(InputError, match="prior_noise"):
+        loc.localize(imgs, k, r, t, prior, sd, prior_noise=(5.0, 5.0, 1.0))
 
 
 def test_the_api_and_holo_eval_give_one_keyframe_the_same_pose_confidence_and_spread(synth_root, tmp_path):

@@ -101,11 +101,17 @@ class Localizer:
         prior,
         osm: str | Path | OSMMap | CityRaster,
         origin: str | tuple[float, float] | None = None,
+        prior_noise=None,
     ) -> Prediction:
         """Localize B rigs of N cameras: images [B?][N] of HxWx3 uint8 RGB (any size: they are resized
-        and cropped exactly as in evaluation; smaller than the network input warns), intrinsics [B?, N, 3, 3] of those images, camera -> ego
-        rotation [B?, N, 3, 3] and translation [B?, N, 3], prior [B?, 3] (x, y, yaw) in the map frame."""
-        out, priors = self._run(images, intrinsics, sensor2ego_rot, sensor2ego_trans, prior, osm, origin)
+        and cropped exactly as in evaluation; smaller than the network input warns), intrinsics
+        [B?, N, 3, 3] of those images, camera -> ego rotation [B?, N, 3, 3] and translation [B?, N, 3],
+        prior [B?, 3] (x, y, yaw) in the map frame. ``prior_noise`` [B?, 2] (metres per axis, degrees):
+        each prior's own uncertainty, within the model's ``data.noise_m`` / ``noise_deg`` (default:
+        those), for a model whose estimate is picked from a pose volume."""
+        out, priors = self._run(
+            images, intrinsics, sensor2ego_rot, sensor2ego_trans, prior, osm, origin, prior_noise
+        )
         return self.predictor.prediction(out, priors, self.map_raster(osm, origin).georeference())
 
     def _run(
@@ -117,6 +123,7 @@ class Localizer:
         prior,
         osm: str | Path | OSMMap | CityRaster,
         origin: str | tuple[float, float] | None = None,
+        prior_noise=None,
     ) -> tuple[dict, np.ndarray]:
         """The model's output for the inputs of ``localize``, and the priors [B, 3]."""
         n = self.n_cameras
@@ -163,7 +170,15 @@ class Localizer:
                 }
             )
         batch = {key: v.to(self.device) for key, v in default_collate(samples).items()}
-        return self.predictor.outputs(batch), priors
+        noise = None
+        if prior_noise is not None:
+            noise = self._check("prior_noise", prior_noise, (2,))
+            if len(noise) == 1 < b:
+                noise = np.repeat(noise, b, 0)
+            if len(noise) != b:
+                raise InputError(f"prior_noise: {len(noise)} rows for {b} priors")
+            noise = torch.from_numpy(noise)
+        return self.predictor.outputs(batch, noise), priors
 
 
 class SequenceLocalizer:

@@ -16,6 +16,14 @@ def test_known_errors_including_yaw_across_pi():
     # Heading east: x error is longitudinal. Heading north: x error is lateral.
     np.testing.assert_allclose(e.longitudinal_m, [3.0, 2.0, 0.0], atol=1e-6)
     np.testing.assert_allclose(e.lateral_m, [4.0, 1.0, 0.0], atol=1e-6)
+    # Signed: heading north, an estimate 1 m east of the truth lies 1 m to its right.
+    np.testing.assert_allclose(e.forward_m, [3.0, 2.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(e.left_m, [4.0, -1.0, 0.0], atol=1e-6)
+    m = LocalizationMetrics()
+    m.update(pred, gt)
+    assert m.compute()["bias_left_m"] == pytest.approx(1.0) and m.compute()[
+        "bias_forward_m"
+    ] == pytest.approx(5 / 3)
 
 
 def test_recall_is_strictly_below_threshold_and_means():

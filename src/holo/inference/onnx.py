@@ -13,7 +13,6 @@ from holo.config import from_container, grids
 from holo.errors import InputError
 from holo.models.kinds import SEARCH_CALIBRATION
 from holo.models.pose_volume import PoseVolume, batch_prior_yaw
-from holo.models.template import margin_confidence
 
 #: The ONNX metadata keys ``holo.export`` writes: the experiment config (YAML) and the graph's kind.
 CONFIG_KEY, KIND_KEY = "holo_config", "holo_graph"
@@ -60,6 +59,12 @@ class OnnxModel:
         """The search after a BEV graph; None for a graph that computes the poses."""
         return self.search
 
+    def pick(self, volume: torch.Tensor) -> dict[str, Any]:
+        """The search's estimate outputs from (e.g. restricted) scores of its candidates."""
+        if self.search is None:
+            raise InputError("an ONNX graph that computes the poses picks no estimate from a pose volume")
+        return self.search.pick(volume)
+
     def to(self, device: str | torch.device) -> OnnxModel:
         if torch.device(device).type != "cpu":
             raise InputError("the ONNX backend runs on the CPU (onnxruntime's CPU provider)")
@@ -86,12 +91,4 @@ class OnnxModel:
         volume = self.search.search_scores(
             torch.sigmoid(logits), batch["map"].float().cpu(), batch_prior_yaw(batch)
         )
-        pose, score, margin = self.search.refine(volume)
-        return {
-            **self.search.estimate(pose, score),
-            "bev_logits": logits,
-            "pose_volume": volume,  # as the torch model's: the spread and the sequence fusion read it
-            "search_score": score,
-            "search_margin": margin,
-            "confidence": margin_confidence(margin),
-        }
+        return {**self.search.pick(volume), "bev_logits": logits}

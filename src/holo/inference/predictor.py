@@ -17,8 +17,10 @@ import numpy as np
 import torch
 from omegaconf import DictConfig
 
+from holo.errors import InputError
 from holo.inference.poses import confidence_from_iterates, world_poses
 from holo.inference.sequence import SequenceFusion, calibration, search_volume, spread_floor, with_spread
+from holo.models.pose_volume import batch_prior_yaw
 from holo.osm.align import Alignment
 
 
@@ -61,11 +63,26 @@ class Predictor:
         self.model, self.cfg = model, cfg
         self.spread_floor_m = spread_floor(cfg.sequence.spread_floor_m)
 
-    def outputs(self, batch: dict[str, torch.Tensor]) -> dict[str, Any]:
+    def outputs(
+        self, batch: dict[str, torch.Tensor], prior_noise: torch.Tensor | None = None
+    ) -> dict[str, Any]:
         """The model's output dict (docs/model.md) with ``confidence`` and, where the estimate is picked
-        from a pose volume, ``position_std_m`` filled in."""
+        from a pose volume, ``position_std_m`` filled in. ``prior_noise`` [B, 2] (m per axis, degrees):
+        each query's own prior range, within the model's (its estimate is picked from the candidates
+        inside it)."""
         with torch.inference_mode():
             out = self.model(batch)
+            if prior_noise is not None:
+                volume = self.model.estimate_volume()
+                if volume is None:
+                    raise InputError(
+                        "a prior uncertainty per query needs a model whose estimate is picked from a pose "
+                        "volume (an exhaustive search or the learned matcher)"
+                    )
+                scores = volume.restrict(
+                    out["pose_volume"], batch_prior_yaw(batch), prior_noise[:, 0], prior_noise[:, 1]
+                )
+                out = {**out, **self.model.pick(scores)}
         out = with_spread(self.model, out, self.cfg.sequence.temperature, self.spread_floor_m)
         if "confidence" not in out:
             per_it = torch.stack([world_poses(batch["pose_prior"], p) for p in out["pose_tile"]], 1)

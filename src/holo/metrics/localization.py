@@ -33,10 +33,13 @@ class PoseErrors:
     orientation_deg: np.ndarray
     lateral_m: np.ndarray
     longitudinal_m: np.ndarray
+    forward_m: np.ndarray  # signed: the estimate's offset ahead of the truth, along its heading
+    left_m: np.ndarray  # signed: the estimate's offset to the left of the truth
 
 
 def pose_errors(pred: torch.Tensor | np.ndarray, gt: torch.Tensor | np.ndarray) -> PoseErrors:
-    """Errors of [B, 3] (x, y, yaw) predictions; lateral/longitudinal are along the true heading."""
+    """Errors of [B, 3] (x, y, yaw) predictions; lateral/longitudinal (absolute) and forward/left
+    (signed) are along the true heading."""
     pred = torch.as_tensor(pred, dtype=torch.float64).reshape(-1, 3)
     gt = torch.as_tensor(gt, dtype=torch.float64).reshape(-1, 3)
     d = pred[:, :2] - gt[:, :2]
@@ -48,6 +51,8 @@ def pose_errors(pred: torch.Tensor | np.ndarray, gt: torch.Tensor | np.ndarray) 
         orientation_deg=torch.rad2deg(angle_diff(pred[:, 2], gt[:, 2]).abs()).numpy(),
         lateral_m=lateral.abs().numpy(),
         longitudinal_m=longitudinal.abs().numpy(),
+        forward_m=longitudinal.numpy(),
+        left_m=lateral.numpy(),
     )
 
 
@@ -55,6 +60,10 @@ def recall(errors: np.ndarray, thresholds: tuple[float, ...]) -> dict[str, float
     """Percentage of errors strictly below each threshold, keyed like the paper's columns ("1", "2", ...)."""
     n = max(len(errors), 1)
     return {f"{t:g}": 100.0 * float((errors < t).sum()) / n for t in thresholds}
+
+
+#: The per-sample errors that ``LocalizationMetrics`` accumulates.
+ERROR_FIELDS = ("position_m", "orientation_deg", "lateral_m", "longitudinal_m", "forward_m", "left_m")
 
 
 @dataclass
@@ -65,23 +74,23 @@ class LocalizationMetrics:
     orientation_deg: list[np.ndarray] = field(default_factory=list)
     lateral_m: list[np.ndarray] = field(default_factory=list)
     longitudinal_m: list[np.ndarray] = field(default_factory=list)
+    forward_m: list[np.ndarray] = field(default_factory=list)
+    left_m: list[np.ndarray] = field(default_factory=list)
 
     def update(self, pred: torch.Tensor | np.ndarray, gt: torch.Tensor | np.ndarray) -> PoseErrors:
         e = pose_errors(pred, gt)
-        self.position_m.append(e.position_m)
-        self.orientation_deg.append(e.orientation_deg)
-        self.lateral_m.append(e.lateral_m)
-        self.longitudinal_m.append(e.longitudinal_m)
+        for name in ERROR_FIELDS:
+            getattr(self, name).append(getattr(e, name))
         return e
 
     def merge(self, other: LocalizationMetrics) -> LocalizationMetrics:
         """Add another accumulator's samples to this one (e.g. from another process)."""
-        for name in ("position_m", "orientation_deg", "lateral_m", "longitudinal_m"):
+        for name in ERROR_FIELDS:
             getattr(self, name).extend(getattr(other, name))
         return self
 
     def values(self, name: str) -> np.ndarray:
-        """All samples of one error (``position_m``, ``orientation_deg``, ``lateral_m``, ``longitudinal_m``)."""
+        """All samples of one error (a name of ``ERROR_FIELDS``)."""
         parts = getattr(self, name)
         return np.concatenate(parts) if parts else np.zeros(0)
 
@@ -93,7 +102,7 @@ class LocalizationMetrics:
         """Gather samples from all torch.distributed processes (no-op when not distributed)."""
         if not (torch.distributed.is_available() and torch.distributed.is_initialized()):
             return self
-        local = {k: self.values(k) for k in ("position_m", "orientation_deg", "lateral_m", "longitudinal_m")}
+        local = {k: self.values(k) for k in ERROR_FIELDS}
         gathered: list[dict[str, np.ndarray] | None] = [None] * torch.distributed.get_world_size()
         torch.distributed.all_gather_object(gathered, local)
         merged = LocalizationMetrics()
@@ -117,6 +126,9 @@ class LocalizationMetrics:
             "median_orientation_deg": float(np.median(ori)) if len(ori) else float("nan"),
             "lateral_m": mean(lat),
             "longitudinal_m": mean(lon),
+            # Errors every keyframe shares (a BEV drawn off-centre, say) do not average out over a drive.
+            "bias_forward_m": mean(self.values("forward_m")),
+            "bias_left_m": mean(self.values("left_m")),
         }
 
 

@@ -25,7 +25,6 @@ from holo.models.holo_ca import CrossAttentionEstimator
 from holo.models.kinds import LocalizationModel
 from holo.models.map_encoder import MapEncoder
 from holo.models.orienternet import build_orienternet
-from holo.models.pose_state import pose_state, stack_states
 from holo.models.pose_volume import PoseVolume, batch_prior_yaw
 from holo.models.template import TemplateMatcher, build_template, margin_confidence
 
@@ -106,23 +105,27 @@ class HOLO(LocalizationModel):
             # the oracle) over the tile gives the estimate the iterations start from.
             prob = batch["bev_target"] if self.bev.mode == "oracle" else torch.sigmoid(bev_logits.detach())
             volume = self.coarse.search_scores(prob.float(), batch["map"], batch_prior_yaw(batch))
+            if self.searches_only() and not self.training:
+                # The search's estimate is final: the map encoder and estimator would run for nothing.
+                # The map belief reported is the search's, as for model.name=template.
+                map_logits = self.coarse.map_logits(batch["map"])
+                return {**self.pick(volume), "bev_logits": bev_logits, "map_logits": map_logits}
             init, score, margin = self.coarse.refine(volume)
-        if init is not None and self.searches_only() and not self.training:
-            # The search's estimate is final: the map encoder and estimator would run for nothing. The
-            # map belief reported is the search's, as for model.name=template.
-            out: dict[str, Any] = stack_states([pose_state(init, self.bev_grid, self.map_grid)])
-            map_logits = self.coarse.map_logits(batch["map"])
-            out["pose_volume"] = volume  # the final estimate's candidates (sequential localization)
-        else:
-            phi_map, map_logits = self.map_encoder(batch["map"])
-            kw = {} if init is None else {"init_pose": init, "iterations": self.coarse_iterations}
-            out = self.estimator(phi_bev, phi_map, **kw)
+        phi_map, map_logits = self.map_encoder(batch["map"])
+        kw = {} if init is None else {"init_pose": init, "iterations": self.coarse_iterations}
+        out = self.estimator(phi_bev, phi_map, **kw)
         out["bev_logits"], out["map_logits"] = bev_logits, map_logits
         if init is not None:
             out["coarse_pose_tile"], out["search_score"], out["search_margin"] = init, score, margin
             # The search's margin over distant candidates says more than the iterates' spread does.
             out["confidence"] = margin_confidence(margin)
         return out
+
+    def pick(self, volume: torch.Tensor) -> dict[str, Any]:
+        if not self.searches_only():
+            return super().pick(volume)
+        out = self.coarse.pick(volume)
+        return {**out, "coarse_pose_tile": out["pose_tile"][0]}
 
 
 def build_model(cfg: DictConfig, template_bev: BEVPerception | None = None) -> LocalizationModel:

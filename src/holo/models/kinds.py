@@ -8,6 +8,7 @@ probing its attributes, so a new model kind answers them in one place:
 - ``estimate_volume()``: the pose volume its final estimate is picked from, if it is picked from one
   (what sequential localization fuses);
 - ``fusion_calibration``: the (temperature, floor) that turn that volume into a posterior;
+- ``pick(scores)``: the final estimate's outputs from (e.g. restricted) scores of that volume;
 - ``graph_kind()``: what its ONNX graph computes (``"poses"``, or ``"bev"`` with the search after it);
 - ``latency_stages(batch)``: its stages as callables, for ``holo bench`` to time one by one.
 """
@@ -18,6 +19,7 @@ import abc
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, Protocol
 
+import torch
 from torch import nn
 
 from holo.errors import InputError
@@ -51,6 +53,12 @@ class LocalizationModel(nn.Module, metaclass=abc.ABCMeta):
     def estimate_volume(self) -> PoseVolume | None:
         """The pose volume the final estimate is the best candidate of (``pose_volume`` in the output)."""
         return None
+
+    def pick(self, volume: torch.Tensor) -> dict[str, Any]:
+        """The outputs of the final estimate (pose states, ``pose_volume``, ``confidence``, ...) picked
+        from scores [B, n_yaw, 2r+1, 2r+1] of ``estimate_volume()``'s candidates, e.g. restricted to a
+        smaller prior range."""
+        raise InputError(f"{self.describe()}: its estimate is not picked from a pose volume")
 
     def graph_kind(self) -> str:
         """``"poses"``: an ONNX graph of this model computes the poses; ``"bev"``: its BEV logits, the

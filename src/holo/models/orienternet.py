@@ -92,6 +92,20 @@ class OrienterNet(LocalizationModel):
             corr * (self.log_temperature.exp() / area.clamp(min=1.0))[:, None, None, None], prior_yaw
         )
 
+    def pick(self, volume: torch.Tensor) -> dict[str, Any]:
+        """``volume``: log-probabilities (or scores: they are renormalised) of the candidates."""
+        log_volume = torch.log_softmax(volume.flatten(1), 1).view_as(volume)
+        pose, best, _ = self.volume.refine(log_volume)
+        h = relative_pose_to_homography(SE2(pose.double()), self.bev_grid, self.map_grid).float()
+        return {
+            "pose_tile": [pose],
+            "homography": [h],
+            "corners": [homography_to_corners(h, self.bev_grid.corners_px(device=h.device))],
+            "valid": [torch.isfinite(best)],
+            "pose_volume": log_volume,  # the candidates of the estimate (sequential localization)
+            "confidence": peak_probability(log_volume, CONFIDENCE_RADIUS_PX),
+        }
+
     def stage_names(self) -> list[str]:
         return ["learned matcher"]
 
@@ -104,18 +118,11 @@ class OrienterNet(LocalizationModel):
         phi_map, map_logits = self.map_encoder(batch["map"])
         score = self.scores(phi_bev, phi_map, batch_prior_yaw(batch))
         log_volume = torch.log_softmax(score.flatten(1), 1).view_as(score)
-        pose, best, _ = self.volume.refine(log_volume.detach())
-        h = relative_pose_to_homography(SE2(pose.double()), self.bev_grid, self.map_grid).float()
         out = {
-            "pose_tile": [pose],
-            "homography": [h],
-            "corners": [homography_to_corners(h, self.bev_grid.corners_px(device=h.device))],
-            "valid": [torch.isfinite(best)],
+            **self.pick(log_volume.detach()),
             "bev_logits": bev_logits,
             "map_logits": map_logits,
             "log_volume": log_volume,
-            "pose_volume": log_volume.detach(),  # the candidates of the estimate (sequential localization)
-            "confidence": peak_probability(log_volume.detach(), CONFIDENCE_RADIUS_PX),
         }
         if "pose_gt_tile" in batch:  # the pose term of the loss (HoloLoss reads it), also logged in eval
             out["nll"] = volume_nll(log_volume, self.volume, batch["pose_gt_tile"])

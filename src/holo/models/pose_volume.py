@@ -95,6 +95,8 @@ class PoseVolume(nn.Module):
         if support not in SUPPORTS:
             raise InputError(f"pose search: support must be one of {', '.join(SUPPORTS)}, got {support!r}")
         self.support = support
+        self.noise_m, self.noise_deg = float(noise_m), float(noise_deg)
+        self.translation_margin_m, self.yaw_margin_deg = float(translation_margin_m), float(yaw_margin_deg)
         self.half_box_m = noise_m + translation_margin_m
         self.bev_grid, self.map_grid = bev_grid, map_grid
         self.yaw_chunk = yaw_chunk
@@ -196,6 +198,43 @@ class PoseVolume(nn.Module):
     def mask(self, score: torch.Tensor, prior_yaw: torch.Tensor | None = None) -> torch.Tensor:
         """Scores [B, n_yaw, 2r+1, 2r+1] with the candidates outside the support set to -inf."""
         return score.masked_fill(self.outside(prior_yaw, score.device), float("-inf"))
+
+    def restrict(
+        self,
+        score: torch.Tensor,
+        prior_yaw: torch.Tensor | None,
+        noise_m: torch.Tensor,
+        noise_deg: torch.Tensor,
+    ) -> torch.Tensor:
+        """Scores [B, n_yaw, 2r+1, 2r+1] with the candidates outside each sample's own prior range set
+        to -inf: ±``noise_m`` [B] per axis and ±``noise_deg`` [B] (plus this volume's margins), within
+        the ranges the volume was built for (``InputError`` otherwise)."""
+        noise_m, noise_deg = noise_m.double().cpu(), noise_deg.double().cpu()
+        for name, v, most in (("m", noise_m, self.noise_m), ("deg", noise_deg, self.noise_deg)):
+            bad = ~(torch.isfinite(v) & (v > 0) & (v <= most + 1e-9))
+            if bad.any():
+                raise InputError(
+                    f"prior uncertainty {float(v[bad][0]):g} {name} must be > 0 and within the model's "
+                    f"search range of {most:g} {name} (data.noise_{name})"
+                )
+        dev = score.device
+        yaw_out = self.yaws.abs()[None] > torch.deg2rad(noise_deg + self.yaw_margin_deg)[:, None] + 1e-9
+        sv = torch.arange(-self.shift_px, self.shift_px + 1, dtype=torch.float64)
+        f, l = -sv[:, None] * self.map_grid.mpp, -sv[None, :] * self.map_grid.mpp
+        half = (noise_m + self.translation_margin_m)[:, None, None]
+        shift_out = (
+            torch.hypot(f, l)[None]
+            > (noise_m * math.sqrt(2.0) + self.translation_margin_m)[:, None, None] + 1e-6
+        )
+        if self.support == "box" and prior_yaw is not None:
+            c, s = (
+                torch.cos(prior_yaw.double().cpu())[:, None, None],
+                torch.sin(prior_yaw.double().cpu())[:, None, None],
+            )
+            east, north = c * f - s * l, s * f + c * l
+            shift_out = shift_out | (torch.maximum(east.abs(), north.abs()) > half + 1e-6)
+        out = yaw_out[:, :, None, None] | shift_out[:, None]
+        return score.masked_fill(out.to(dev), float("-inf"))
 
     def refine(self, score: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Best candidate with parabolic sub-pixel / sub-step refinement.

@@ -323,12 +323,13 @@ class TemplateMatcher(PoseVolume, LocalizationModel):
         self.check_batch(batch)
         bev_prob, bev_logits = self.bev_probabilities(batch)
         volume = self.search_scores(bev_prob, batch["map"], batch_prior_yaw(batch), self.footprint(batch))
+        return {**self.pick(volume), "bev_logits": bev_logits, "map_logits": self.map_logits(batch["map"])}
+
+    def pick(self, volume: torch.Tensor) -> dict[str, Any]:
         pose, best, margin = self.refine(volume)
         return {
             **self.estimate(pose, best),
             "pose_volume": volume,
-            "bev_logits": bev_logits,
-            "map_logits": self.map_logits(batch["map"]),
             "search_score": best,
             "search_margin": margin,
             "confidence": margin_confidence(margin),

@@ -20,7 +20,8 @@ from holo.files import atomic_path
 from holo.inference import load_model, resolve_device, world_poses
 from holo.inference.predictor import Predictor
 from holo.metrics import ALONG_HEADING_SHIFT_M, DRIVE_BANDS, drive_summary, format_table, stratified
-from holo.train.module import EvalAccumulator, HoloModule
+from holo.metrics.evaluation import EvalAccumulator
+from holo.train.module import HoloModule
 
 
 def load_checkpoint(
@@ -192,6 +193,8 @@ def evaluate(
             "scene": [scene_of[t] for t in tokens],
             "position_m": final.values("position_m").tolist(),
             "orientation_deg": final.values("orientation_deg").tolist(),
+            "forward_m": final.values("forward_m").tolist(),
+            "left_m": final.values("left_m").tolist(),
             "confidence": np.concatenate(acc.confidence).tolist(),
         }
         if acc.change_pct:
@@ -271,6 +274,8 @@ def report_text(report: dict, name: str | None = None) -> str:
         "",
         f"lateral error {report['lateral_m']:.2f} m, longitudinal error {report['longitudinal_m']:.2f} m, "
         f"median position {report['median_position_m']:.2f} m, median yaw {report['median_orientation_deg']:.2f}°",
+        f"mean signed error (bias): {report['bias_forward_m']:+.2f} m forward, {report['bias_left_m']:+.2f} m left "
+        "of the true pose",
     ]
     rho = report.get("confidence_vs_error")
     if rho is not None and math.isfinite(rho):

@@ -3,7 +3,7 @@ import math
 import pytest
 import torch
 
-from holo.train.module import EvalAccumulator
+from holo.metrics.evaluation import EvalAccumulator
 
 
 def batch_and_output(tile_estimate: torch.Tensor) -> tuple[dict, dict]:

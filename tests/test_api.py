@@ -248,10 +248,14 @@ def test_a_searching_model_reports_the_searchs_confidence(synth_root, tmp_path):
         loc.localize(imgs, k, r, t, prior, sd, prior_noise=(5.0, 5.0, 1.0))
 
 
-def test_the_api_and_holo_eval_give_one_keyframe_the_same_pose_confidence_and_spread(synth_root, tmp_path):
-    """Both go through ``holo.inference.Predictor``: the same numbers for the same input, the spread's
-    systematic floor included."""
+def test_every_entry_point_gives_one_keyframe_the_same_pose_confidence_and_spread(
+    synth_root, tmp_path, capsys
+):
+    """The API, holo eval, holo localize, the ONNX backend and the fusion all go through
+    ``holo.inference.Predictor``: the same numbers for the same input, the spread's systematic floor
+    included."""
     import json
+    import re
 
     from omegaconf import OmegaConf
 
@@ -276,3 +280,23 @@ def test_the_api_and_holo_eval_give_one_keyframe_the_same_pose_confidence_and_sp
     assert np.hypot(*(res.pose[0, :2] - gt[:2])) == pytest.approx(samples["position_m"][0], abs=1e-3)
     np.testing.assert_allclose(res.position_std_m[0], samples["position_std_m"][0], atol=1e-4)
     assert res.confidence[0] == pytest.approx(samples["confidence"][0], abs=1e-5)
+    assert 0 < res.confidence[0] <= 1
+    # holo localize prints the same estimate, confidence and spread.
+    ds_cfg = ["--data", str(synth_root)]
+    capsys.readouterr()
+    assert main(["localize", "--checkpoint", str(ckpt), *ds_cfg, "--split", "val", "--sample", "0"]) == 0
+    printed = capsys.readouterr().out
+    x, y = (float(v) for v in re.search(r"estimate +x (-?[\d.]+) m, y (-?[\d.]+) m", printed).groups())
+    np.testing.assert_allclose([x, y], res.pose[0, :2], atol=0.006)
+    assert f"confidence {res.confidence[0]:.2f}" in printed
+    assert f"{res.position_std_m[0, 0]:.2f} / {res.position_std_m[0, 1]:.2f} m" in printed
+    # The ONNX backend, and the fusion on a drive's first keyframe (nothing before it to fuse).
+    from holo.export import export_model
+
+    onnx = Localizer.from_onnx(export_model(loc.model, loc.cfg, tmp_path / "search.onnx"))
+    for other in (
+        onnx.localize(imgs, k, r, t, ds[0]["pose_prior"].numpy(), sd),
+        loc.sequence(frames=4).localize("d", imgs, k, r, t, ds[0]["pose_prior"].numpy(), gt, sd),
+    ):
+        np.testing.assert_allclose(other.pose, res.pose, atol=1e-2)
+        assert 0 < other.confidence[0] <= 1 and np.isfinite(other.position_std_m).all()

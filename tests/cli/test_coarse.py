@@ -27,8 +27,8 @@ def test_fit_coarse_writes_per_ring_models_that_eval_uses(camera_checkpoint, tmp
         )
         == 0
     )
-    printed = capsys.readouterr().out
-    assert "fitted on 4 samples of split 'train'" in printed and f"wrote {out}" in printed
+    captured = capsys.readouterr()
+    assert "fitted on 4 samples of split 'train'" in captured.err and f"wrote {out}" in captured.err
     coarse = OmegaConf.create(torch.load(out, weights_only=False)["hyper_parameters"]["cfg"]).model.coarse
     assert coarse.enabled and coarse.refine_iterations == 0 and list(coarse.rings_m) == [10.0, 20.0]
     for cls in (coarse.road, coarse.building):

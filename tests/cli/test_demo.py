@@ -57,7 +57,7 @@ def test_demo_end_to_end_on_a_reduced_sample_count(tmp_path, capsys, monkeypatch
     stamp = json.loads((tmp_path / "data" / "holo" / "demo.json").read_text())
     assert stamp["osm"] == file_identity(helsinki_osm())
     assert main(args) == 0
-    assert "reusing" in capsys.readouterr().out
+    assert "reusing" in capsys.readouterr().err
     # The same bytes under another name are another OSM file: the cached dataset is not reused.
     other = shutil.copy(helsinki_osm(), tmp_path / "other.osm.pbf")
 

@@ -1,3 +1,5 @@
+import argparse
+
 import pytest
 
 from holo.cli.main import main
@@ -34,7 +36,8 @@ def test_every_option_has_help_and_shows_its_default():
     missing = []
     for name, formatter, action in _all_actions(build_parser()):
         text = formatter._get_help_string(action) % {"default": action.default}
-        needs_default = action.option_strings and action.default not in (None, False)
+        # SUPPRESS: -v / -q after a sub-command, whose default is the top-level option's.
+        needs_default = action.option_strings and action.default not in (None, False, argparse.SUPPRESS)
         if not action.help or (needs_default and "default" not in text.lower()):
             missing.append(f"{name} {action.option_strings or action.dest}")
     assert not missing, missing

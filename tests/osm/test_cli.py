@@ -35,7 +35,7 @@ def test_info_prints_counts_bbox_and_classes(capsys, helsinki):
 def test_rasterize_npy_matches_the_library(capsys, helsinki, tmp_path):
     out = tmp_path / "tile.npy"
     argv = ["rasterize", str(HELSINKI), "--origin", ORIGIN, "--center", "12.5,-40", "--yaw", "30"]
-    rc, text, _ = run(
+    rc, _, text = run(
         capsys, *argv, "--size-m", "64", "--mpp", "0.5", "--road-width-m", "5", "--out", str(out)
     )
     assert rc == 0 and "[2, 128, 128]" in text
@@ -58,10 +58,10 @@ def test_rasterize_png_is_coloured(capsys, tmp_path):
 
 def test_cache_command_writes_a_loadable_cache(capsys, tmp_path):
     out = tmp_path / "c.npz"
-    rc, text, _ = run(
+    rc, text, err = run(
         capsys, "cache", str(HELSINKI), "--origin", ORIGIN, "--road-width-m", "5", "--out", str(out)
     )
-    assert rc == 0 and "wrote" in text
+    assert rc == 0 and "wrote" in err and "wrote" not in text  # a message, not a result
     cache = CityRaster.load(out)
     assert cache.road_width_m == 5.0 and cache.data.shape[2] == 2
 

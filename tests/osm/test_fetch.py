@@ -151,7 +151,7 @@ def test_failures_are_one_line_and_leave_nothing(overpass, tmp_path, capsys):
         main(["osm", "fetch", "--bbox", "60.16,24.93,60.175,24.95", "--out", str(out), "--url", overpass.url])
         == 0
     )
-    assert out.stat().st_size > 1_000_000 and "wrote" in capsys.readouterr().out
+    assert out.stat().st_size > 1_000_000 and "wrote" in capsys.readouterr().err
 
 
 def test_known_areas_hold_the_nuscenes_maps():
@@ -196,7 +196,7 @@ def test_an_argoverse_city_area_comes_from_its_logs(av2_root, overpass, tmp_path
     out = tmp_path / "pit.osm"
     args = ["osm", "fetch", "--location", "pit", "--out", str(out), "--url", overpass.url]
     assert main([*args, "--av2-root", str(av2_root)]) == 0
-    assert f"{box.south:.5f},{box.west:.5f}" in capsys.readouterr().out and out.stat().st_size > 1_000_000
+    assert f"{box.south:.5f},{box.west:.5f}" in capsys.readouterr().err and out.stat().st_size > 1_000_000
     query = overpass.queries[-1]
     assert f"({box.south:.7f},{box.west:.7f},{box.north:.7f},{box.east:.7f})" in query
     assert main(args) == 1

@@ -149,7 +149,7 @@ def test_report_pairs_a_bev_stage_with_an_evaluation_that_has_no_training_log(tm
     assert main(["report", f"B={bev}", f"S={shipped}", "--out", str(out)]) == 0
     assert (
         capsys.readouterr()
-        .out.rstrip()
+        .err.rstrip()
         .endswith(f"wrote {out / 'results.md'}, {out / 'bev_convergence.png'}")
     )
     benchmark_report({"shipped": shipped}, out)

@@ -10,16 +10,18 @@ carries the fitted section with the coarse stage enabled.
 from __future__ import annotations
 
 import argparse
+import logging
 from pathlib import Path
 
 from holo.cli.args import count
+
+log = logging.getLogger(__name__)
 
 
 def _fit(args: argparse.Namespace) -> int:
     import torch
     from omegaconf import OmegaConf
     from torch.utils.data import DataLoader
-    from tqdm import tqdm
 
     from holo.config import apply_overrides, grids
     from holo.data.datamodule import build_dataset
@@ -27,6 +29,7 @@ def _fit(args: argparse.Namespace) -> int:
     from holo.errors import InputError
     from holo.files import atomic_path
     from holo.inference import checkpoint_config, load_model, read_checkpoint
+    from holo.log import progress_bar
     from holo.models.class_model import class_models_config
     from holo.models.fit_search import fit_class_models
     from holo.models.template import build_template
@@ -46,7 +49,7 @@ def _fit(args: argparse.Namespace) -> int:
     ds.frames = ds.frames[::step][: args.samples]
     loader = DataLoader(ds, batch_size=4, shuffle=False, collate_fn=collate, num_workers=args.workers)
     with torch.inference_mode():
-        batches = (b for b in tqdm(loader, desc="fit coarse stage", unit="batch") if "pose_gt" in b)
+        batches = (b for b in progress_bar(loader, desc="fit coarse stage", unit="batch") if "pose_gt" in b)
         road, building = fit_class_models(matcher, batches)
     section = {
         "enabled": True,
@@ -57,7 +60,7 @@ def _fit(args: argparse.Namespace) -> int:
         "building": class_models_config(building),
     }
     print(OmegaConf.to_yaml({"model": {"coarse": section}}), end="")
-    print(f"fitted on {len(ds.frames)} samples of split '{args.split}'")
+    log.info(f"fitted on {len(ds.frames)} samples of split '{args.split}'")
     if args.out:
         ckpt, stored = read_checkpoint(args.checkpoint)
         saved = OmegaConf.merge(stored, {"model": {"coarse": section}})
@@ -65,7 +68,7 @@ def _fit(args: argparse.Namespace) -> int:
         out = Path(args.out)
         with atomic_path(out) as tmp:
             torch.save(ckpt, tmp)
-        print(f"wrote {out} (coarse stage enabled)")
+        log.info(f"wrote {out} (coarse stage enabled)")
     return 0
 
 

@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import logging
 
 from holo.errors import InputError
+
+log = logging.getLogger(__name__)
 
 
 def show(args: argparse.Namespace) -> int:
@@ -31,7 +34,7 @@ def show(args: argparse.Namespace) -> int:
     print(
         f"  ground truth in the tile frame: forward {rel[0]:.2f} m, left {rel[1]:.2f} m, yaw {rel[2]:.4f} rad"
     )
-    print(f"  figure: {path}")
+    log.info(f"figure: {path}")
     return 0
 
 

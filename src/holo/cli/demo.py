@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import logging
 import time
 from pathlib import Path
 
@@ -21,6 +22,8 @@ from omegaconf import OmegaConf
 
 from holo.cli.args import count, positive
 from holo.errors import InputError
+
+log = logging.getLogger(__name__)
 
 #: Defaults of --data and --out, relative to the current working directory.
 DEFAULT_DATA = Path("holo-demo") / "data"
@@ -64,7 +67,7 @@ def demo_dataset(
     }
     marker = root / "holo" / "demo.json"
     if marker.is_file() and json.loads(marker.read_text()) == stamp:
-        print(f"[1/4] dataset: reusing {root}")
+        log.info(f"[1/4] dataset: reusing {root}")
         return root
     if root.exists() and not marker.is_file() and (not root.is_dir() or any(root.iterdir())):
         raise InputError(
@@ -77,7 +80,7 @@ def demo_dataset(
     from holo.synth.sources import from_osm
     from holo.synth.trajectory import DriveConfig
 
-    print(
+    log.info(
         f"[1/4] dataset: rendering {scenes} synthetic scenes of {osm.name} (held-out area) into {root} (once)"
     )
     src = from_osm(osm, DEMO_SEED)
@@ -105,18 +108,18 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"checkpoint {ckpt} not found")
     out = Path(args.out)
     root = demo_dataset(Path(args.data), args.scenes, (352, 198), args.duration, args.osm)
-    print(f"[2/4] model: {ckpt}")
+    log.info(f"[2/4] model: {ckpt}")
     model, cfg = load_model(ckpt)  # read once: the evaluation and the figures share it
     OmegaConf.update(cfg, "data.dataroot", str(root))
     OmegaConf.update(cfg, "data.cache_dir", None)
     OmegaConf.update(cfg, "sequence.frames", args.sequence)
-    print(
+    log.info(
         f"[3/4] localizing the samples of {root} (priors ±{cfg.data.noise_m:g} m, ±{cfg.data.noise_deg:g}°)"
     )
     report = evaluate(cfg, ckpt, split="all", limit=args.limit, model=model)
     print(report_text(report, name=f"shipped model ({report['model']})"))
     write_json(report, out / "metrics.json")
-    print(f"[4/4] figures -> {out}")
+    log.info(f"[4/4] figures -> {out}")
     from holo.cli.localize import localize_sample
     from holo.data.datamodule import build_dataset
 
@@ -125,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
     for i in range(min(args.figures, n)):
         index = i * max(1, n // max(args.figures, 1))
         localize_sample(model, cfg, ds, index, str(out / f"localization_{index:03d}.png"))
-    print(
+    log.info(
         f"done in {time.perf_counter() - t0:.0f} s: {out / 'metrics.json'} and {args.figures} figures in {out}"
     )
     return 0

@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import logging
 
 from holo.cli.args import count
+
+log = logging.getLogger(__name__)
 
 
 def _export(args: argparse.Namespace) -> int:
@@ -15,7 +18,7 @@ def _export(args: argparse.Namespace) -> int:
     model, cfg = load_model(args.checkpoint)
     if args.weights:
         path = slim_checkpoint(args.checkpoint, args.weights)
-        print(f"wrote {path}: float16 weights and config ({path.stat().st_size / 2**20:.1f} MiB)")
+        log.info(f"wrote {path}: float16 weights and config ({path.stat().st_size / 2**20:.1f} MiB)")
     if not args.onnx:
         if not args.weights:
             raise InputError("nothing to export: give --onnx OUT.onnx and/or --weights OUT.ckpt")
@@ -26,7 +29,7 @@ def _export(args: argparse.Namespace) -> int:
         if model.graph_kind() == "bev"
         else "the whole network, inputs to poses"
     )
-    print(f"wrote {path} ({path.stat().st_size / 2**20:.1f} MiB): {what}; config stored in the file")
+    log.info(f"wrote {path} ({path.stat().st_size / 2**20:.1f} MiB): {what}; config stored in the file")
     diff = onnx_parity(model, cfg, path)
     print(
         f"onnxruntime vs PyTorch, max |diff| of the final pose: {diff['position_m']:.2e} m, "

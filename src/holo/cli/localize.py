@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import logging
 import math
 from typing import Any
 
 from holo.errors import InputError
+
+log = logging.getLogger(__name__)
 
 
 def _localize(args: argparse.Namespace) -> int:
@@ -72,11 +75,15 @@ def localize_sample(model: Any, cfg: Any, ds: Any, index: int, out_png: str | No
     if out_png:
         bev, map_grid = grids(cfg)
         e = pose_errors(est[None], gt[None])
-        title = f"{ds.frames[index].token}: error {e.position_m[0]:.2f} m, {e.orientation_deg[0]:.2f}°"
+        frame = ds.frames[index]
+        title = (
+            f"{frame.location}, sample {index} ({model.describe()}): error {e.position_m[0]:.2f} m, "
+            f"{e.orientation_deg[0]:.2f}°, confidence {pred.confidence[0]:.2f}"
+        )
         names = [c.name for c in ds.frames[index].cameras]
         iterations = any(s.startswith("HOLO iteration") for s in model.stage_names())
         path = localization_figure(sample, out, bev, map_grid, names, out_png, title, iterations)
-        print(f"  figure: {path}")
+        log.info(f"figure: {path}")
 
 
 def register(sub: argparse._SubParsersAction) -> None:

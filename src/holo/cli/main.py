@@ -2,7 +2,8 @@
 
 Each sub-command lives in its own module of ``holo.cli`` exposing ``register(subparsers)``, which adds
 its parser and sets ``func`` (called with the parsed namespace, returning an exit code). Errors that a
-user can fix are raised as ``holo.errors.HoloError`` and printed as one line.
+user can fix are raised as ``holo.errors.HoloError`` and printed as one line. Results go to stdout,
+messages to the ``holo`` logger on stderr (``holo.log``: ``-v`` / ``-q``).
 """
 
 from __future__ import annotations
@@ -15,6 +16,8 @@ import sys
 
 from holo import __version__
 from holo.errors import HoloError
+from holo.log import setup as setup_logging
+from holo.log import verbosity_level
 
 #: Sub-command modules, in the order they are listed by ``holo --help``.
 COMMAND_MODULES: list[str] = [
@@ -68,12 +71,29 @@ class HoloParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
+def _verbosity(parser: argparse.ArgumentParser, default: object) -> None:
+    parser.add_argument(
+        "-v", "--verbose", action="count", default=default, help="also show debug messages (on stderr)"
+    )
+    parser.add_argument(
+        "-q", "--quiet", action="count", default=default, help="only warnings and errors; no progress bars"
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = HoloParser(prog="holo", description="Homography-guided localization on OSM maps.")
     parser.add_argument("--version", action="version", version=f"holo {__version__}")
+    _verbosity(parser, 0)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
         importlib.import_module(name).register(sub)
+    stack = list(sub.choices.values())  # holo -q CMD and holo CMD [SUBCMD] ... -q alike
+    while stack:
+        command = stack.pop()
+        _verbosity(command, argparse.SUPPRESS)
+        for action in command._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                stack.extend(action.choices.values())
     return parser
 
 
@@ -106,6 +126,7 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    setup_logging(verbosity_level(args.verbose, args.quiet))
     # SIGTERM unwinds like Ctrl-C, so what a command writes is cleaned up (atomic writes' temporary
     # files, staging folders). Not for training: Lightning's own handler saves last.ckpt there.
     previous = None if args.command in OWN_SIGTERM else signal.signal(signal.SIGTERM, _terminate)

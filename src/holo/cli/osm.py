@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import logging
 import math
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -10,6 +11,8 @@ from typing import TYPE_CHECKING
 from holo.cli.args import count, positive
 from holo.errors import InputError
 from holo.osm.classes import CLASSES, DEFAULT_ROAD_CLASSES
+
+log = logging.getLogger(__name__)
 
 if TYPE_CHECKING:  # the readers, numpy and OpenCV load when a command runs, not to parse its arguments
     import numpy as np
@@ -128,7 +131,7 @@ def _rasterize(args: argparse.Namespace) -> int:
     counts = ", ".join(
         f"{c} {int(n)} px" for c, n in zip(classes, tile.reshape(len(classes), -1).sum(1), strict=True)
     )
-    print(f"wrote {out}: [{len(classes)}, {grid.height}, {grid.width}] uint8 ({counts})")
+    log.info(f"wrote {out}: [{len(classes)}, {grid.height}, {grid.width}] uint8 ({counts})")
     return 0
 
 
@@ -139,7 +142,7 @@ def _cache(args: argparse.Namespace) -> int:
     raster = CityRaster.build(osm, args.mpp, args.road_width_m, classes=_names(args.classes))
     raster.save(args.out)
     h, w, c = raster.data.shape
-    print(
+    log.info(
         f"wrote {args.out}: {c} x {h} x {w} px at {raster.mpp} m/px, bounds {tuple(round(b, 1) for b in raster.bounds)}"
     )
     return 0
@@ -264,7 +267,7 @@ def _fetch(args: argparse.Namespace) -> int:
         max_bytes=int(args.max_mb * 2**20),
         max_area_km2=args.max_area_km2,
     )
-    print(
+    log.info(
         f"wrote {out} ({out.stat().st_size / 2**20:.1f} MiB): {bbox.south:.5f},{bbox.west:.5f},{bbox.north:.5f},{bbox.east:.5f}"
     )
     return 0

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import logging
 import re
-import sys
 from dataclasses import replace
 
 from holo.cli.args import count, fraction, non_negative, positive
 from holo.errors import HoloError, InputError
+
+log = logging.getLogger(__name__)
 
 #: Dataset layouts ``--format`` writes, with the default ``--image-size`` (width, height) of each.
 FORMATS = ("nuscenes", "av2")
@@ -172,10 +174,8 @@ def run(args: argparse.Namespace) -> int:
         nuscenes_location=args.nuscenes_location,
     )
     if args.scenes < 2:
-        print(
-            "holo synth: warning: one scene goes to the training split; the validation split is empty "
-            "(--scenes 2 or more for both)",
-            file=sys.stderr,
+        log.warning(
+            "one scene goes to the training split; the validation split is empty (--scenes 2 or more for both)"
         )
     if args.preset != "dense" and not args.procedural:
         raise InputError("--preset chooses a procedural city: it needs --procedural")
@@ -197,5 +197,5 @@ def run(args: argparse.Namespace) -> int:
         av2=av2,
     )
     where = f" as Argoverse 2 ({av2.city})" if av2 else ""
-    print(f"wrote {cfg.scenes} scenes of {source.location} to {out}{where}")
+    log.info(f"wrote {cfg.scenes} scenes of {source.location} to {out}{where}")
     return 0

@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import logging
 from pathlib import Path
 
 from holo.cli.args import count, positive
+
+log = logging.getLogger(__name__)
 
 
 def _train(args: argparse.Namespace) -> int:
@@ -14,13 +17,8 @@ def _train(args: argparse.Namespace) -> int:
 
     cfg = load_config(args.config, args.overrides)
     run_dir = Path(args.run_dir or Path("runs") / Path(args.config).stem)
-    print(
-        f"holo train: run directory {run_dir} (checkpoints {run_dir / 'checkpoints'}, logs {run_dir / 'tb'} "
-        f"and {run_dir / 'csv'}){', resuming' if args.resume else ''}",
-        flush=True,
-    )
     last = train(cfg, run_dir, resume=args.resume)
-    print(f"checkpoints: {last.parent}  logs: {run_dir}")
+    log.info(f"checkpoints: {last.parent}  logs: {run_dir}")
     return 0
 
 
@@ -57,7 +55,7 @@ def _eval(args: argparse.Namespace) -> int:
     print(report_text(report, name=f"{name}: {report['model']}"))
     if args.json:
         write_json(report, args.json)
-        print(f"json: {args.json}")
+        log.info(f"wrote {args.json}")
     return 0
 
 
@@ -74,7 +72,7 @@ def _report(args: argparse.Namespace) -> int:
     md = benchmark_report(runs, args.out, args.curves, [tuple(c) for c in args.compare or []])
     print(md.read_text(), end="")
     figures = [md.parent / f for f in FIGURES if (md.parent / f).is_file()]
-    print(f"wrote {', '.join(map(str, [md, *figures]))}")
+    log.info(f"wrote {', '.join(map(str, [md, *figures]))}")
     return 0
 
 

@@ -23,11 +23,11 @@ import cv2
 import numpy as np
 import shapely
 from matplotlib.path import Path as MplPath
-from tqdm import tqdm
 
 from holo.errors import InputError
 from holo.files import atomic_write
 from holo.geometry import GridSpec
+from holo.log import progress_bar
 from holo.osm.align import Alignment
 from holo.osm.classes import CLASSES
 from holo.osm.index import MapIndex, tile_footprint
@@ -299,7 +299,7 @@ class CityRaster:
         # Rasterize in horizontal strips so that the supersampled raster never exists in full.
         rows = max(1, STRIP_PIXELS // (width * supersample * supersample))
         strips = range(0, height, rows) if areas else range(0)
-        for r0 in tqdm(strips, desc="rasterizing map", unit=" strips", disable=None):
+        for r0 in progress_bar(strips, desc="rasterizing map", unit=" strips"):
             h = min(rows, height - r0)
             grid = GridSpec(h * supersample, width * supersample, stored / supersample)
             # A north-up raster is the heading-up tile with yaw = +pi/2.

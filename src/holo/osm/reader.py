@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 import osmium
 import shapely
-from tqdm import tqdm
 
 from holo.errors import InputError
+from holo.log import progress_bar
 from holo.osm.align import Alignment, resolve_origin
 from holo.osm.classes import DEFAULT_ROAD_CLASSES
 from holo.osm.index import MapIndex
@@ -130,8 +130,8 @@ def read_osm(
 
     ``alignment`` is anything ``resolve_origin`` accepts; None centres a local ENU frame on the data.
     ``road_classes`` defaults to ``DEFAULT_ROAD_CLASSES``. Underground means ``layer < 0``,
-    ``location=underground|underwater`` or ``tunnel=yes|culvert``. ``progress`` None shows a tqdm bar
-    only on a terminal. Unreadable files and origins farther than ``max_origin_distance_m`` from all
+    ``location=underground|underwater`` or ``tunnel=yes|culvert``. ``progress`` False hides the progress
+    bar (``holo.log.progress_bar``: drawn only on a terminal). Unreadable files and origins farther than ``max_origin_distance_m`` from all
     the data raise ``InputError``.
     """
     path = Path(path)
@@ -155,9 +155,7 @@ def read_osm(
 
     try:
         processor = osmium.FileProcessor(str(path)).with_areas(osmium.filter.KeyFilter("building"))
-        bar = tqdm(
-            desc=f"reading {path.name}", unit=" objects", disable=None if progress is None else not progress
-        )
+        bar = progress_bar(desc=f"reading {path.name}", unit=" objects", disable=progress is False)
         count = 0
         for count, obj in enumerate(processor, 1):
             if count % 10_000 == 0:

@@ -32,11 +32,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 import shapely
-from tqdm import tqdm
 
 from holo.data import synth_layout
 from holo.data.av2 import EXTRINSICS_FILE, INTRINSICS_FILE, POSES_FILE, require_pyarrow
 from holo.errors import InputError
+from holo.log import progress_bar
 from holo.osm.align import AV2_ORIGINS, resolve_origin
 from holo.synth.nuscenes_writer import staged_directory, write_bytes, write_json, yaw_quaternion
 from holo.synth.render import Renderer, ground_raster
@@ -185,7 +185,7 @@ def write_av2(
     ext, intr = calibration_tables(cams)
 
     with staged_directory(out, overwrite) as stage:
-        bar = tqdm(
+        bar = progress_bar(
             total=sum(len(d.t) for d in drives), desc="holo synth", unit="sample", disable=not progress
         )
         for i, (ego, cars, light) in enumerate(zip(drives, traffic, lights, strict=True)):

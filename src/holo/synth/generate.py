@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
+import logging
 import re
 import shutil
-import sys
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -12,11 +12,11 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 import shapely
-from tqdm import tqdm
 
 from holo.data import synth_layout
 from holo.errors import InputError
 from holo.files import nearest_existing
+from holo.log import progress_bar
 from holo.synth.annotate import CAR_SIZE, car_visibility, visibility_level
 from holo.synth.lighting import CONDITIONS, sample_lighting
 from holo.synth.nuscenes_writer import (
@@ -33,6 +33,8 @@ from holo.synth.rig import nuscenes_rig
 from holo.synth.sdmap import TRUE_WORLD, ErrorModel, write_sdmap
 from holo.synth.trajectory import DriveConfig, Trajectory, drive
 from holo.synth.world import CLASSES, World, car_footprints
+
+log = logging.getLogger(__name__)
 
 if TYPE_CHECKING:
     from holo.synth.av2_writer import AV2Layout
@@ -259,7 +261,7 @@ def check_disk(out: Path, cfg: SynthConfig, n_cameras: int, progress: bool = Tru
             f"{cfg.scenes} scenes need about {size(need)} of images, {where} has {size(free)} free"
         )
     if progress:
-        print(f"holo synth: {cfg.scenes} scenes, about {size(need)} of images", file=sys.stderr)
+        log.info(f"holo synth: {cfg.scenes} scenes, about {size(need)} of images")
 
 
 def generate(
@@ -298,7 +300,7 @@ def generate(
 
     check_disk(out, cfg, 6 if av2 is None else 7, progress)
     drives, traffic, lights = [], [], []
-    for i in tqdm(range(cfg.scenes), desc="holo synth: drives", unit="scene", disable=not progress):
+    for i in progress_bar(range(cfg.scenes), desc="holo synth: drives", unit="scene", disable=not progress):
         rng = _scene_rng(cfg.seed, 1, i)
         region = None if areas is None else areas["val" if i >= cfg.scenes - n_val else "train"]
         ego = drive(world, rng, cfg.drive, region=region)
@@ -332,7 +334,7 @@ def generate(
             if real
             else [f"scene-{i + 1:04d}" for i in range(cfg.scenes)]
         )
-        bar = tqdm(
+        bar = progress_bar(
             total=sum(len(d.t) for d in drives), desc="holo synth", unit="sample", disable=not progress
         )
         for i, (ego, cars, light) in enumerate(zip(drives, traffic, lights, strict=True)):

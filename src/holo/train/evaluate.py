@@ -10,7 +10,6 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 from torch.utils.data import DataLoader
-from tqdm import tqdm
 
 from holo.data.datamodule import build_dataset
 from holo.data.dataset import collate
@@ -19,6 +18,7 @@ from holo.errors import InputError
 from holo.files import atomic_path
 from holo.inference import load_model, resolve_device, world_poses
 from holo.inference.predictor import Predictor
+from holo.log import progress_bar
 from holo.metrics import ALONG_HEADING_SHIFT_M, DRIVE_BANDS, drive_summary, format_table, stratified
 from holo.metrics.evaluation import EvalAccumulator
 from holo.train.module import HoloModule
@@ -171,7 +171,7 @@ def evaluate(
         tokens.extend(batch["token"])
 
     with torch.inference_mode():
-        for batch in tqdm(loader, desc=f"eval {split}", unit="batch"):
+        for batch in progress_bar(loader, desc=f"eval {split}", unit="batch"):
             skipped += batch.get("skipped", [])
             if "pose_gt" not in batch:
                 continue

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import math
 
 import lightning as L
@@ -14,6 +15,8 @@ from holo.inference import build_from_config
 from holo.metrics.evaluation import EvalAccumulator
 from holo.models import build_loss
 from holo.models.pose_volume import batch_prior_yaw
+
+log = logging.getLogger(__name__)
 
 #: bev: camera BEV segmentation only (a cheaper first stage); search: the camera BEV trained through the
 #: exhaustive search (``model.coarse``), its BCE plus the search posterior's NLL of the true pose.
@@ -119,7 +122,7 @@ class HoloModule(L.LightningModule):
     def on_train_epoch_end(self) -> None:
         # Samples dropped by data.on_error=skip (this rank's batches), summarised once per epoch.
         if self.skipped:
-            print(
+            log.warning(
                 f"epoch {self.current_epoch}: skipped {len(self.skipped)} unreadable samples, "
                 f"e.g. {self.skipped[:3]}"
             )

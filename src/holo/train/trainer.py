@@ -3,11 +3,12 @@ progress bar, validation every K steps, DDP across devices and nodes, mixed prec
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 import signal
-import sys
 import threading
+import time
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -16,6 +17,7 @@ from typing import Any
 
 import lightning as L
 import torch
+from lightning.fabric.plugins.environments import SLURMEnvironment, TorchElasticEnvironment
 from lightning.pytorch.callbacks import LearningRateMonitor, ModelCheckpoint, TQDMProgressBar
 from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
 from lightning.pytorch.plugins.io import TorchCheckpointIO
@@ -25,7 +27,10 @@ from omegaconf import DictConfig
 from holo.data.datamodule import HoloDataModule, require_dataroot
 from holo.errors import InputError, Interrupted
 from holo.files import atomic_path, exclusive_lock, read_checkpoint
+from holo.log import progress_enabled
 from holo.train.module import BEV_STAGES, HoloModule, submodule
+
+log = logging.getLogger(__name__)
 
 
 class AtomicCheckpointIO(TorchCheckpointIO):
@@ -111,12 +116,15 @@ def build_trainer(cfg: DictConfig, run_dir: Path) -> L.Trainer:
         reload_dataloaders_every_n_epochs=1,
         use_distributed_sampler=False,  # EpochSampler splits by rank itself and stays resumable
         deterministic=t.deterministic,
-        enable_progress_bar=True,
+        # A bar on a terminal; in a log file one line per log_every steps instead of carriage returns.
+        enable_progress_bar=progress_enabled(),
         callbacks=[
             ckpt,
             SaveOnStop(run_dir / "checkpoints" / "last.ckpt"),
             LearningRateMonitor("step"),
-            TQDMProgressBar(refresh_rate=t.log_every),
+            TQDMProgressBar(refresh_rate=t.log_every)
+            if progress_enabled()
+            else StepLog(t.log_every, t.steps),
         ],
         logger=[
             # One log version per launch: a resumed run adds a version instead of overwriting the logs.
@@ -125,6 +133,36 @@ def build_trainer(cfg: DictConfig, run_dir: Path) -> L.Trainer:
         ],
         plugins=[AtomicCheckpointIO()],
     )
+
+
+class StepLog(L.Callback):
+    """Training progress as log lines (``holo`` logger, INFO): every ``every`` steps the step, the
+    loss and the time per step, for a terminal-less run."""
+
+    def __init__(self, every: int, steps: int) -> None:
+        self.every, self.steps, self._t0, self._step0 = max(1, int(every)), int(steps), None, 0
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
+        step = trainer.global_step
+        if self._t0 is None:
+            self._t0, self._step0 = time.perf_counter(), step
+            return
+        if step % self.every:
+            return
+        loss = trainer.callback_metrics.get("train/loss")
+        per_step = (time.perf_counter() - self._t0) / max(step - self._step0, 1)
+        loss_text = "" if loss is None else f", loss {float(loss):.4g}"
+        log.info(f"step {step}/{self.steps}{loss_text}, {per_step:.2f} s/step")
+
+    def on_validation_end(self, trainer, pl_module) -> None:
+        if trainer.sanity_checking:
+            return
+        shown = {k: float(v) for k, v in trainer.callback_metrics.items() if k in ("val/R@2m", "val/ape_m")}
+        if shown:
+            log.info(
+                f"step {trainer.global_step} validation: "
+                + ", ".join(f"{k} {v:.3g}" for k, v in shown.items())
+            )
 
 
 def check_train_section(t: DictConfig) -> None:
@@ -172,7 +210,7 @@ def resume_checkpoint(run_dir: Path) -> tuple[Path, DictConfig]:
             saved = read_checkpoint(step)[1]
         except InputError:
             continue
-        print(f"holo train: warning: {problem}; resuming from {step}", file=sys.stderr)
+        log.warning(f"holo train: {problem}; resuming from {step}")
         return step, saved
     raise InputError(f"--resume: {problem}, and no step checkpoint in {ckpts} can be read either")
 
@@ -220,6 +258,18 @@ def load_init_weights(
         raise InputError(f"train.init_checkpoint {path} does not fit this model: {exc}") from exc
 
 
+def launch_rank() -> int:
+    """This process's global rank in a multi-process launch, read the way Lightning's cluster
+    environments read it: SLURM's ``srun`` (``SLURM_PROCID``), ``torchrun`` (``RANK``), or the workers
+    that Lightning's DDP launcher starts (``LOCAL_RANK`` / ``NODE_RANK``, or ``RANK``); 0 alone."""
+    if TorchElasticEnvironment.detect():
+        return TorchElasticEnvironment().global_rank()
+    if SLURMEnvironment.detect():
+        return SLURMEnvironment().global_rank()
+    ranks = [int(os.environ.get(k, "0") or 0) for k in ("RANK", "LOCAL_RANK", "NODE_RANK")]
+    return next((r for r in ranks if r != 0), 0)
+
+
 def train(cfg: DictConfig, run_dir: str | Path, resume: bool = False) -> Path:
     """Train (or resume from ``run_dir/checkpoints/last.ckpt``); returns the path of ``last.ckpt``."""
     run_dir = Path(run_dir)
@@ -230,8 +280,9 @@ def train(cfg: DictConfig, run_dir: str | Path, resume: bool = False) -> Path:
         raise InputError(f"train.steps must be >= 3 with the OneCycle schedule (>= 1 without), got {steps}")
     check_train_section(cfg.train)
     require_dataroot(cfg.data)  # before Lightning starts: one line, not a log
-    # DDP workers (launched with these set) share the run directory with the launching process.
-    if any(os.environ.get(k, "0") != "0" for k in ("LOCAL_RANK", "RANK", "NODE_RANK")):
+    # Every process but the first of a launch (srun, torchrun, or Lightning's own DDP workers) shares
+    # the run directory that the first one checks and locks.
+    if launch_rank() != 0:
         return _train(cfg, run_dir, resume)
     check_run_dir(run_dir, resume)
     with run_dir_lock(run_dir):
@@ -257,6 +308,11 @@ def _train(cfg: DictConfig, run_dir: Path, resume: bool) -> Path:
             )
     if init and start is None:
         load_init_weights(module, init, cfg.train.init_modules, list(cfg.train.init_new))
+    if launch_rank() == 0:
+        log.info(
+            f"holo train: run directory {run_dir} (checkpoints {run_dir / 'checkpoints'}, logs "
+            f"{run_dir / 'tb'} and {run_dir / 'csv'}){f', resuming from {start}' if start else ''}"
+        )
     try:
         with warnings.catch_warnings():
             if cfg.train.freeze:  # the frozen modules' eval mode is intended (HoloModule.train)

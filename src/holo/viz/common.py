@@ -48,8 +48,8 @@ def pose_arrow(
         du,
         dv,
         color=colour,
-        width=0.6 / grid.mpp,
-        head_width=2.5 / grid.mpp,
+        width=0.08 * length_m / grid.mpp,
+        head_width=0.3 * length_m / grid.mpp,
         length_includes_head=True,
         label=label,
     )

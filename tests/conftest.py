@@ -10,7 +10,26 @@ import pytest
 from holo_testing import CONFIGS, save_checkpoint
 
 
+def _offline_imagenet_b0() -> None:
+    """The paper configs start EfficientNet-B0 from its ImageNet release (``weights: imagenet``), which
+    a test must not download: torch's hub cache (TORCH_HOME, inherited by subprocesses) holds a file of
+    that name with B0's shapes, random values, made once per test run."""
+    import tempfile
+
+    import efficientnet_pytorch.utils
+    import torch
+    from efficientnet_pytorch import EfficientNet
+
+    home = Path(tempfile.mkdtemp(prefix="holo-torch-home-"))
+    name = Path(efficientnet_pytorch.utils.url_map["efficientnet-b0"]).name
+    (home / "hub" / "checkpoints").mkdir(parents=True)
+    torch.manual_seed(0)
+    torch.save(EfficientNet.from_name("efficientnet-b0").state_dict(), home / "hub" / "checkpoints" / name)
+    os.environ["TORCH_HOME"] = str(home)
+
+
 def pytest_configure(config: pytest.Config) -> None:
+    _offline_imagenet_b0()
     # `make test` runs one pytest-xdist worker per core: a worker's torch keeps to one thread, or the
     # workers' thread pools would oversubscribe the cores.
     if os.environ.get("PYTEST_XDIST_WORKER"):

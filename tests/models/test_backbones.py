@@ -89,3 +89,42 @@ def test_stride_8_backbone_starts_as_the_stride_16_one_on_a_twice_finer_grid():
 def test_unsupported_feature_stride_is_a_clear_error():
     with pytest.raises(InputError, match=r"model\.image_backbone\.stride is 4"):
         ImageBackbone("efficientnet-lite0", 16, stride=4)
+
+
+def test_imagenet_weights_download_once_from_the_backbone_librarys_release(tmp_path, monkeypatch):
+    """``weights: imagenet`` for B0 fetches the library's release file into torch's hub cache (here
+    from a local server standing in for it), loads it, and reuses the cached file; an unreachable
+    address is one clear error naming it."""
+    import functools
+    import http.server
+    import threading
+
+    import efficientnet_pytorch.utils
+
+    served = tmp_path / "served"
+    served.mkdir()
+    ref = EfficientNet.from_name("efficientnet-b0").state_dict()
+    ref["_conv_stem.weight"] = torch.randn_like(ref["_conv_stem.weight"])
+    torch.save(ref, served / "efficientnet-b0-test.pth")
+    handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(served))
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    hits = []
+    monkeypatch.setattr(handler.func, "log_message", lambda self, *a: hits.append(a))
+    url = f"http://127.0.0.1:{server.server_port}/efficientnet-b0-test.pth"
+    monkeypatch.setitem(efficientnet_pytorch.utils.url_map, "efficientnet-b0", url)
+    monkeypatch.setenv("TORCH_HOME", str(tmp_path / "torch-home"))
+    try:
+        for _ in range(2):
+            net = ImageBackbone("efficientnet-b0", 16, weights="imagenet")
+            torch.testing.assert_close(net.net._conv_stem.weight, ref["_conv_stem.weight"])
+        assert len(hits) == 1  # the second backbone read the cached file
+        assert (tmp_path / "torch-home" / "hub" / "checkpoints" / "efficientnet-b0-test.pth").is_file()
+    finally:
+        server.shutdown()
+        server.server_close()  # nothing listens there any more: the next request is refused
+    monkeypatch.setitem(efficientnet_pytorch.utils.url_map, "efficientnet-b0", url.replace("test", "gone"))
+    with pytest.raises(
+        InputError, match=r"cannot download http://127\.0\.0\.1:\d+/efficientnet-b0-gone\.pth"
+    ):
+        ImageBackbone("efficientnet-b0", 16, weights="imagenet")

@@ -106,7 +106,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="offline smoothing: also fuse the drive's F next keyframes (sequence.future)",
     )
     e.add_argument("--workers", type=count(0), default=0, help="data loader worker processes")
-    e.add_argument("--device", default="cpu", help="cpu or cuda[:N]")
+    e.add_argument("--device", default="auto", help="auto (a GPU where there is one), cpu or cuda[:N]")
     e.add_argument("--limit", type=count(1), help="evaluate only the first N samples")
     e.add_argument("overrides", nargs="*", help="config overrides key=value")
     e.set_defaults(func=_eval)

@@ -88,7 +88,9 @@ class ImageBackboneSection:
 
     name: str = "efficientnet-b0"  # or efficientnet-lite0
     channels: int = 512  # width of the fused camera feature
-    weights: str | None = None  # a local state-dict file, "packaged" (lite0 ImageNet weights), or null
+    weights: str | None = (
+        None  # a local state-dict file, "packaged" (lite0), "imagenet" (download b0), or null
+    )
     stride: int = 16  # of the camera feature (the paper's 16) or 8 (holo's: 4x the frustum rays)
 
 

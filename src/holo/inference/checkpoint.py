@@ -39,6 +39,20 @@ KEY_FIELDS = ("model.name", "model.bev_input", "model.feature_dim", "model.estim
 RUNTIME_MODEL_KEYS = ("model.coarse.",)
 
 
+#: Config keys that name the weights a new model starts from (a file, a download): a checkpoint's own
+#: weights replace them, so loading one reads none of them.
+INITIAL_WEIGHTS = ("model.image_backbone.weights", "model.map_encoder.weights")
+
+
+def without_initial_weights(cfg: DictConfig) -> DictConfig:
+    """``cfg`` with ``INITIAL_WEIGHTS`` unset, to build a model whose weights come from a checkpoint."""
+    cfg = cfg.copy()
+    for key in INITIAL_WEIGHTS:
+        if OmegaConf.select(cfg, key) is not None:
+            OmegaConf.update(cfg, key, None)
+    return cfg
+
+
 def checkpoint_config(path: str | Path) -> DictConfig:
     """The full config a checkpoint was trained with (struct mode, so overrides are checked), for
     evaluating it on another dataroot without its YAML: ``holo eval --checkpoint CKPT data.dataroot=DIR``.
@@ -83,7 +97,7 @@ def load_model(
             raise InputError(f"checkpoint {path} was trained with another config: {shown}{more}")
         saved = OmegaConf.merge(saved, {"grid": cfg.grid, "data": cfg.data})
         saved = OmegaConf.merge(saved, {"model": {"coarse": cfg.model.coarse}})
-    model = build_model(saved)
+    model = build_model(without_initial_weights(saved))
     state = {k[len("model.") :]: v for k, v in ckpt["state_dict"].items() if k.startswith("model.")}
     if not state:
         raise InputError(f"checkpoint {path} holds no model weights")
@@ -128,7 +142,7 @@ def load_bev(path: str, bev_grid: GridSpec, image_size: tuple[int, ...]) -> BEVP
         raise InputError(
             f"model.template.bev_checkpoint {path}: BEV grid {grids(saved)[0]} differs from {bev_grid}"
         )
-    bev = build_bev(saved)
+    bev = build_bev(without_initial_weights(saved))
     if tuple(bev.image_size) != tuple(image_size):
         raise InputError(
             f"model.template.bev_checkpoint {path}: image size {bev.image_size} differs from data.image_size {image_size}"

@@ -8,7 +8,10 @@ from holo.errors import InputError
 
 
 def resolve_device(name: str | torch.device) -> torch.device:
-    """``cpu``, ``cuda`` or ``cuda:N`` (or ``mps``) -> the device, if this machine has it."""
+    """``cpu``, ``cuda`` or ``cuda:N`` (or ``mps``) -> the device, if this machine has it; ``auto``: the
+    first CUDA device where there is one, else the CPU."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     try:
         dev = torch.device(name)
     except (RuntimeError, TypeError) as exc:

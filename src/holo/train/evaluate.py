@@ -175,7 +175,7 @@ def evaluate(
             skipped += batch.get("skipped", [])
             if "pose_gt" not in batch:
                 continue
-            batch = {k: v.to(device) if isinstance(v, torch.Tensor) else v for k, v in batch.items()}
+            batch = {k: v.to(dev) if isinstance(v, torch.Tensor) else v for k, v in batch.items()}
             out = predictor.outputs(batch)
             if sequence is None:
                 update((out, batch))

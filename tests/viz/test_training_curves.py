@@ -58,16 +58,18 @@ def test_convergence_figure_is_a_png(tmp_path):
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def eval_json(ape: float) -> dict:
+def eval_json(ape: float, scenes: int = 4) -> dict:
+    """``scenes`` drives of 3 samples, errors ape / ape + 0.1 / ape + 0.2 m in each."""
     rec = {"1": 10.0, "2": 20.0, "5": 50.0, "10": 90.0}
+    n = 3 * scenes
     samples = {
-        "token": [f"t{i}" for i in range(12)],
-        "scene": [f"s{i // 3}" for i in range(12)],
-        "position_m": [ape + 0.1 * (i % 3) for i in range(12)],
-        "orientation_deg": [1.5] * 12,
+        "token": [f"t{i}" for i in range(n)],
+        "scene": [f"s{i // 3}" for i in range(n)],
+        "position_m": [ape + 0.1 * (i % 3) for i in range(n)],
+        "orientation_deg": [1.5] * n,
     }
     return {
-        "n": 12,
+        "n": n,
         "position_recall": rec,
         "orientation_recall": rec,
         "ape_m": ape,
@@ -79,7 +81,7 @@ def eval_json(ape: float) -> dict:
 def test_report_tables_every_run_and_draws_the_chosen_ones(tmp_path, capsys):
     for name, scale in (("homo", 1.0), ("pose", 2.0)):
         fake_run(tmp_path / name, 1, scale)
-        (tmp_path / name / "eval.json").write_text(json.dumps(eval_json(3.0 * scale)))
+        (tmp_path / name / "eval.json").write_text(json.dumps(eval_json(3.0 * scale, scenes=6)))
     md = benchmark_report({"Homography": tmp_path / "homo", "Pose": tmp_path / "pose"}, tmp_path / "out")
     text = md.read_text()
     assert (
@@ -99,6 +101,12 @@ def test_report_tables_every_run_and_draws_the_chosen_ones(tmp_path, capsys):
     argv = ["report", f"H={tmp_path / 'homo'}", f"P={tmp_path / 'pose'}", "--out", str(tmp_path / "cli")]
     assert main([*argv, "--curves", "H", "--compare", "P", "H"]) == 0
     assert "| P vs H | +3.00" in capsys.readouterr().out
+    # Too few drives for a drive bootstrap: the difference, no interval and no verdict, and a warning.
+    (tmp_path / "pose" / "eval.json").write_text(json.dumps(eval_json(6.0, scenes=2)))
+    assert main([*argv, "--compare", "P", "H"]) == 0
+    captured = capsys.readouterr()
+    assert "| P vs H | +3.00 [n/a] | +0.00 [n/a] | no verdict: 2 drive(s)" in captured.out
+    assert "a drive bootstrap needs >= 5" in captured.err
     assert main(["report", str(tmp_path / "homo"), "--out", str(tmp_path / "x")]) == 1
     assert "LABEL=RUN_DIR" in capsys.readouterr().err
     (tmp_path / "pose" / "eval.json").unlink()
@@ -134,8 +142,8 @@ def test_report_pairs_a_bev_stage_with_an_evaluation_that_has_no_training_log(tm
     rows = [{"step": s, "epoch": 0, "train/bce_bev": 0.5 - s / 1000} for s in range(0, 50, 10)]
     write_log(bev, 0, rows)
     shipped.mkdir()
-    (bev / "eval.json").write_text(json.dumps(eval_json(2.0)))
-    (shipped / "eval.json").write_text(json.dumps(eval_json(3.0)))
+    (bev / "eval.json").write_text(json.dumps(eval_json(2.0, scenes=6)))
+    (shipped / "eval.json").write_text(json.dumps(eval_json(3.0, scenes=6)))
     out = tmp_path / "out"
     out.mkdir()
     (out / "convergence.png").write_bytes(b"stale")

@@ -11,6 +11,9 @@ import numpy as np
 
 from holo.errors import InputError
 
+#: Fewer drives than this give a drive-bootstrap interval too narrow to mean anything.
+MIN_BOOTSTRAP_SCENES = 5
+
 
 def scene_bootstrap(
     values: np.ndarray, scenes: list[str] | np.ndarray, n_boot: int = 2000, seed: int = 0, level: float = 0.95

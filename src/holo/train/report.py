@@ -4,6 +4,7 @@ comparisons and the convergence figure."""
 from __future__ import annotations
 
 import json
+import logging
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +20,7 @@ from holo.metrics import (
     scene_bootstrap,
     stratified,
 )
+from holo.metrics.compare import MIN_BOOTSTRAP_SCENES
 from holo.viz.localization import observability_figure
 from holo.viz.training import (
     bev_figure,
@@ -27,6 +29,8 @@ from holo.viz.training import (
     mean_over_last,
     read_training_log,
 )
+
+log = logging.getLogger(__name__)
 
 #: File a run's evaluation is read from (``holo eval ... --json RUN_DIR/eval.json``).
 EVAL_FILE = "eval.json"
@@ -95,6 +99,17 @@ def comparison_lines(evals: dict[str, dict], pairs: list[tuple[str, str]]) -> li
     for a, b in pairs:
         sa, sb = _samples(evals[a], a), _samples(evals[b], b)
         dp, do = paired_difference(sa, sb, "position_m"), paired_difference(sa, sb, "orientation_deg")
+        if dp["scenes"] < MIN_BOOTSTRAP_SCENES:
+            # Resampling 1-4 drives gives an interval that says nothing about another drive.
+            log.warning(
+                f"{a} vs {b}: {dp['scenes']} drive(s) in common; a drive bootstrap needs "
+                f">= {MIN_BOOTSTRAP_SCENES}: no interval, no verdict"
+            )
+            lines.append(
+                f"| {a} vs {b} | {dp['mean']:+.2f} [n/a] | {do['mean']:+.2f} [n/a] | no verdict: "
+                f"{dp['scenes']} drive(s), the drive bootstrap needs >= {MIN_BOOTSTRAP_SCENES} |"
+            )
+            continue
         lines.append(
             f"| {a} vs {b} | {dp['mean']:+.2f} [{dp['lo']:+.2f}, {dp['hi']:+.2f}] | "
             f"{do['mean']:+.2f} [{do['lo']:+.2f}, {do['hi']:+.2f}] | "

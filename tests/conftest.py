@@ -23,8 +23,11 @@ def _offline_imagenet_b0() -> None:
     home = Path(tempfile.mkdtemp(prefix="holo-torch-home-"))
     name = Path(efficientnet_pytorch.utils.url_map["efficientnet-b0"]).name
     (home / "hub" / "checkpoints").mkdir(parents=True)
-    torch.manual_seed(0)
-    torch.save(EfficientNet.from_name("efficientnet-b0").state_dict(), home / "hub" / "checkpoints" / name)
+    with torch.random.fork_rng():  # the tests' random state stays what it was without this file
+        torch.manual_seed(0)
+        torch.save(
+            EfficientNet.from_name("efficientnet-b0").state_dict(), home / "hub" / "checkpoints" / name
+        )
     os.environ["TORCH_HOME"] = str(home)
 
 

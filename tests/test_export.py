@@ -16,7 +16,7 @@ def test_export_cli_and_parity(oracle_checkpoint, tmp_path, capsys):
     out = tmp_path / "oracle.onnx"
     assert main(["export", "--checkpoint", str(ckpt), "--onnx", str(out)]) == 0
     assert out.stat().st_size > 10_000
-    assert "whole network" in capsys.readouterr().out
+    assert "whole network" in capsys.readouterr().err
     module, _ = load_checkpoint(ckpt)
     diff = onnx_parity(module.model, cfg, out, batch=3)  # another batch size than exported: dynamic axis
     assert diff["position_m"] < 1e-3 and diff["yaw_deg"] < 1e-3 and diff["corners_px"] < 1e-2

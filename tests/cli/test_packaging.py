@@ -98,7 +98,7 @@ def test_demo_runs_from_an_installed_wheel(tmp_path):
         [sys.executable, "-m", "holo.cli.main", *demo], cwd=cwd, env=env, capture_output=True, text=True
     )
     assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-4000:]
-    assert f"model: {site}" in run.stdout and "shipped model (camera BEV" in run.stdout
+    assert f"model: {site}" in run.stderr and "shipped model (camera BEV" in run.stdout
     assert (cwd / "holo-demo" / "outputs" / "metrics.json").is_file()
     assert (cwd / "holo-demo" / "outputs" / "localization_000.png").is_file()
     assert (cwd / "holo-demo" / "data" / "holo" / "demo.json").is_file()

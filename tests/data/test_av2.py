@@ -395,7 +395,7 @@ def test_holo_synth_format_av2_from_the_command_line(tmp_path, capsys):
     assert (
         main([*argv, "--format", "av2", "--av2-city", "wdc", "--image-size", "96x72", "--no-progress"]) == 0
     )
-    assert "as Argoverse 2 (WDC)" in capsys.readouterr().out
+    assert "as Argoverse 2 (WDC)" in capsys.readouterr().err
     frames = AV2Adapter(out).frames("all")
     assert {f.location for f in frames} == {"WDC"} and (out / "osm" / "WDC.osm").is_file()
     assert frames[0].cameras[0].image_path.parent.name == "ring_front_center"

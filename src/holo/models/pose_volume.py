@@ -178,22 +178,31 @@ class PoseVolume(nn.Module):
             out.append(corr[:, :, rows][:, :, :, cols])
         return torch.cat(out, 0).transpose(0, 1)  # [B, n_yaw, 2r+1, 2r+1]
 
-    def outside(self, prior_yaw: torch.Tensor | None, device: torch.device) -> torch.Tensor:
-        """[B or 1, 1, 2r+1, 2r+1] True for the shifts outside the support (see the class).
+    def outside(
+        self, prior_yaw: torch.Tensor | None, device: torch.device, noise_m: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """[B or 1, 1, 2r+1, 2r+1] True for the shifts outside the support (see the class), or with
+        ``noise_m`` [B] outside each sample's own ±noise_m prior range (plus the margin).
 
         ``prior_yaw`` [B] is the prior's world yaw (the tile's heading): the offset of shift (i, j),
         forward f = -(i - r)·mpp and left l = -(j - r)·mpp in the tile, is R(prior_yaw)·(f, l) in the world.
         """
         sv = torch.arange(-self.shift_px, self.shift_px + 1, device=device, dtype=torch.float64)
         f, l = -sv[:, None] * self.map_grid.mpp, -sv[None, :] * self.map_grid.mpp
-        off_disk = (torch.hypot(f, l) > self.radius_m + 1e-6)[None, None]
+        if noise_m is None:
+            radius, half = self.radius_m, self.half_box_m
+        else:
+            noise_m = noise_m.to(device, torch.float64)[:, None, None, None]
+            radius = noise_m * math.sqrt(2.0) + self.translation_margin_m
+            half = noise_m + self.translation_margin_m
+        off_disk = torch.hypot(f, l)[None, None] > radius + 1e-6
         if self.support == "disk" or prior_yaw is None:
             return off_disk
         c = torch.cos(prior_yaw.to(device, torch.float64))[:, None, None, None]
         s = torch.sin(prior_yaw.to(device, torch.float64))[:, None, None, None]
         east, north = c * f - s * l, s * f + c * l
         # The disk cuts the margin's corners only: the prior's own square lies inside it.
-        return off_disk | (torch.maximum(east.abs(), north.abs()) > self.half_box_m + 1e-6)
+        return off_disk | (torch.maximum(east.abs(), north.abs()) > half + 1e-6)
 
     def mask(self, score: torch.Tensor, prior_yaw: torch.Tensor | None = None) -> torch.Tensor:
         """Scores [B, n_yaw, 2r+1, 2r+1] with the candidates outside the support set to -inf."""
@@ -218,23 +227,9 @@ class PoseVolume(nn.Module):
                     f"search range of {most:g} {name} (data.noise_{name})"
                 )
         dev = score.device
-        yaw_out = self.yaws.abs()[None] > torch.deg2rad(noise_deg + self.yaw_margin_deg)[:, None] + 1e-9
-        sv = torch.arange(-self.shift_px, self.shift_px + 1, dtype=torch.float64)
-        f, l = -sv[:, None] * self.map_grid.mpp, -sv[None, :] * self.map_grid.mpp
-        half = (noise_m + self.translation_margin_m)[:, None, None]
-        shift_out = (
-            torch.hypot(f, l)[None]
-            > (noise_m * math.sqrt(2.0) + self.translation_margin_m)[:, None, None] + 1e-6
-        )
-        if self.support == "box" and prior_yaw is not None:
-            c, s = (
-                torch.cos(prior_yaw.double().cpu())[:, None, None],
-                torch.sin(prior_yaw.double().cpu())[:, None, None],
-            )
-            east, north = c * f - s * l, s * f + c * l
-            shift_out = shift_out | (torch.maximum(east.abs(), north.abs()) > half + 1e-6)
-        out = yaw_out[:, :, None, None] | shift_out[:, None]
-        return score.masked_fill(out.to(dev), float("-inf"))
+        yaw_out = self.yaws.abs().cpu()[None] > torch.deg2rad(noise_deg + self.yaw_margin_deg)[:, None] + 1e-9
+        out = yaw_out.to(dev)[:, :, None, None] | self.outside(prior_yaw, dev, noise_m)
+        return score.masked_fill(out, float("-inf"))
 
     def refine(self, score: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Best candidate with parabolic sub-pixel / sub-step refinement.

@@ -179,7 +179,7 @@ class ImageBackbone(nn.Module):
             load_state_dict_file(self.net, weights, "model.image_backbone")
             log.info(f"image backbone {name}: weights from {weights}")
         else:
-            log.info(f"image backbone {name}: random initialisation (no model.image_backbone.weights)")
+            log.debug(f"image backbone {name}: random initialisation (no model.image_backbone.weights)")
         for unused in ("_conv_head", "_bn1", "_avg_pooling", "_dropout", "_fc"):
             delattr(self.net, unused)
         strides = [

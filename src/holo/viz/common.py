@@ -7,9 +7,11 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
+import matplotlib.font_manager as fm
 import matplotlib.pyplot as plt
 import numpy as np
 import torch
+from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
 
 from holo.data.augment import IMAGENET_MEAN, IMAGENET_STD
 from holo.files import atomic_path
@@ -64,3 +66,13 @@ def save_figure(fig, path: str | Path, dpi: int = 110) -> Path:
     finally:
         plt.close(fig)
     return path
+
+
+def scale_bar(ax, metres: float, mpp: float, loc: str = "lower left") -> None:
+    """A scale bar of ``metres`` on an axis drawn in pixels of ``mpp`` metres."""
+    bar = AnchoredSizeBar(
+        ax.transData, metres / mpp, f"{metres:g} m", loc, pad=0.4, color="black", frameon=True,
+        size_vertical=max(metres / mpp / 25, 0.4), fontproperties=fm.FontProperties(size=8),
+    )  # fmt: skip
+    bar.patch.set(alpha=0.8, edgecolor="none")
+    ax.add_artist(bar)

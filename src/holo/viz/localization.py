@@ -7,16 +7,23 @@ from __future__ import annotations
 from pathlib import Path
 
 import cv2
-import matplotlib.font_manager as fm
 import matplotlib.pyplot as plt
 import numpy as np
 import torch
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
-from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
+from matplotlib.ticker import FixedLocator, FuncFormatter, LogLocator, NullFormatter, NullLocator
 
 from holo.geometry import GridSpec
-from holo.viz.common import BUILDING_RGB, ROAD_RGB, denormalize, layers_rgb, pose_arrow, save_figure
+from holo.viz.common import (
+    BUILDING_RGB,
+    ROAD_RGB,
+    denormalize,
+    layers_rgb,
+    pose_arrow,
+    save_figure,
+    scale_bar,
+)
 
 
 def warp_to_tile(bev: np.ndarray, h: np.ndarray, map_grid: GridSpec) -> np.ndarray:
@@ -32,16 +39,6 @@ def warp_to_tile(bev: np.ndarray, h: np.ndarray, map_grid: GridSpec) -> np.ndarr
 #: nuScenes' rig, drawn as two rows (front, then back) as a driver would look.
 RIG_LAYOUT = ("CAM_FRONT_LEFT", "CAM_FRONT", "CAM_FRONT_RIGHT", "CAM_BACK_LEFT", "CAM_BACK", "CAM_BACK_RIGHT")
 ZOOM_HALF_M = 12.0
-
-
-def scale_bar(ax, metres: float, mpp: float, loc: str = "lower left") -> None:
-    """A scale bar of ``metres`` on an axis drawn in pixels of ``mpp`` metres."""
-    bar = AnchoredSizeBar(
-        ax.transData, metres / mpp, f"{metres:g} m", loc, pad=0.4, color="black", frameon=True,
-        size_vertical=max(metres / mpp / 25, 0.4), fontproperties=fm.FontProperties(size=8),
-    )  # fmt: skip
-    bar.patch.set(alpha=0.8, edgecolor="none")
-    ax.add_artist(bar)
 
 
 def _rig_order(names: list[str]) -> list[int]:
@@ -162,6 +159,14 @@ def observability_figure(
     scatter.set(xscale="symlog", yscale="log", ylabel="position error (m)", title="each sample")
     scatter.set(xlabel="true BEV changed by a 5 m shift along the heading (%)")
     scatter.axhline(2.0, color="grey", lw=0.8, ls="--")
+    # Matplotlib's log labels name decades only: a small run that spans one decade kept one label.
+    plain = FuncFormatter(lambda v, _: f"{v:g}")
+    scatter.xaxis.set_major_locator(FixedLocator([0, 0.5, 1, 2, 5, 10, 20, 50, 100]))
+    scatter.xaxis.set_minor_locator(NullLocator())
+    scatter.yaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+    scatter.yaxis.set_minor_formatter(NullFormatter())
+    for axis in (scatter.xaxis, scatter.yaxis):
+        axis.set_major_formatter(plain)
     bars.set_xticks(range(len(ticks)), ticks)
     bars.set(ylabel="R@2m (%)", ylim=(0, 100), title="R@2m by band of that change")
     for ax in (scatter, bars):

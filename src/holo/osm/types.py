@@ -33,3 +33,16 @@ class Building:
     polygon: shapely.Polygon | shapely.MultiPolygon
     height: float | None = None  # metres, from `height` or `building:levels` when present
     tags: dict[str, str] = field(default_factory=dict)
+
+
+@dataclass
+class MapFeature:
+    """An element of a feature class (``holo.osm.classes.FEATURE_CLASSES``) in ENU metres: a tree or a
+    pole as a point, a footway or a fence as a line, a parking lot or a park as a (multi)polygon.
+    ``mapped`` is False for an element a synthetic world holds that its OSM map does not."""
+
+    osm_id: int
+    cls: str
+    geometry: shapely.Point | shapely.LineString | shapely.Polygon | shapely.MultiPolygon
+    tags: dict[str, str] = field(default_factory=dict)
+    mapped: bool = True

@@ -201,7 +201,7 @@ def test_one_pixel_road_cache_survives_save_load_and_pickle(helsinki, cache_1px,
     for cache in (cache_1px, roads_only):
         cache.save(tmp_path / "c.npz")
         for copy in (CityRaster.load(tmp_path / "c.npz"), pickle.loads(pickle.dumps(cache))):
-            assert len(copy.road_lines) == len(helsinki.roads)
+            assert len(copy.lines["road"]) == len(helsinki.roads)
             np.testing.assert_array_equal(copy.tile(*pose, MAP_GRID), cache.tile(*pose, MAP_GRID))
 
 

@@ -12,7 +12,8 @@ from shapely import STRtree
 
 from holo.geometry import GridSpec
 from holo.osm.align import Alignment
-from holo.osm.types import Building, Road
+from holo.osm.classes import FEATURE_CLASSES
+from holo.osm.types import Building, MapFeature, Road
 
 
 class MapLayers(Protocol):
@@ -21,6 +22,7 @@ class MapLayers(Protocol):
 
     roads: Sequence[Road]
     buildings: Sequence[Building]
+    features: Sequence[MapFeature]
     alignment: Alignment
     bounds: tuple[float, float, float, float] | None
     source: str
@@ -35,10 +37,12 @@ def tile_footprint(x: float, y: float, yaw: float, grid: GridSpec, margin_m: flo
 
 
 class MapIndex:
-    """STRtrees over the road polylines and building polygons of one map.
+    """STRtrees over the road polylines, building polygons and feature elements of one map.
 
     Also holds, per element, the coordinate arrays the rasterizer transforms (road vertices; building
-    rings, exterior first) and, per road width, the buffered road polygons.
+    rings, exterior first), per road width the buffered road polygons and, per feature class, its
+    elements as the rasterizer draws them: points as discs of the class's size, lines as vertices and
+    as bands of the class's width, areas as rings.
     """
 
     def __init__(self, osm_map: MapLayers) -> None:
@@ -50,6 +54,15 @@ class MapIndex:
         self.road_coords = [r.coords for r in osm_map.roads]
         self.building_rings = [polygon_rings(b.polygon) for b in osm_map.buildings]
         self._road_polygons: dict[float, list[list[np.ndarray]]] = {}
+        by_class: dict[str, list[MapFeature]] = {name: [] for name in FEATURE_CLASSES}
+        for feature in osm_map.features:
+            by_class[feature.cls].append(feature)
+        self.feature_geoms = {
+            name: np.array([f.geometry for f in elements], dtype=object)
+            for name, elements in by_class.items()
+        }
+        self.feature_trees = {name: STRtree(g) for name, g in self.feature_geoms.items()}
+        self._feature_rings: dict[tuple[str, bool], list[list[np.ndarray]]] = {}
 
     @property
     def bounds(self) -> tuple[float, float, float, float] | None:
@@ -63,6 +76,29 @@ class MapIndex:
         roads = self.road_tree.query(footprint, predicate="intersects")
         buildings = self.building_tree.query(footprint, predicate="intersects")
         return np.sort(roads), np.sort(buildings)
+
+    def query_features(
+        self, name: str, x: float, y: float, yaw: float, grid: GridSpec, margin_m: float = 0.0
+    ) -> np.ndarray:
+        """Sorted indices of the feature class's elements intersecting the tile footprint (grown)."""
+        return np.sort(
+            self.feature_trees[name].query(tile_footprint(x, y, yaw, grid, margin_m), "intersects")
+        )
+
+    def feature_lines(self, name: str) -> list[np.ndarray]:
+        """Vertices [N, 2] of each element of a line class."""
+        return [shapely.get_coordinates(g) for g in self.feature_geoms[name]]
+
+    def feature_rings(self, name: str, wide: bool) -> list[list[np.ndarray]]:
+        """Rings of each element of a feature class as an area: a point's disc and, with ``wide``, a
+        line's band (the class's ``size_m``), an area's own rings."""
+        key = (name, wide)
+        if key not in self._feature_rings:
+            fc, geoms = FEATURE_CLASSES[name], self.feature_geoms[name]
+            if fc.geometry == "point" or (fc.geometry == "line" and wide):
+                geoms = shapely.buffer(geoms, fc.size_m / 2.0, quad_segs=4) if len(geoms) else geoms
+            self._feature_rings[key] = [polygon_rings(g) for g in geoms]
+        return self._feature_rings[key]
 
     def road_polygon_rings(self, width_m: float) -> list[list[np.ndarray]]:
         """Rings (exterior first) of every road buffered to ``width_m`` metres, round caps and joins."""

@@ -29,7 +29,7 @@ from holo.files import atomic_write
 from holo.geometry import GridSpec
 from holo.log import progress_bar
 from holo.osm.align import Alignment
-from holo.osm.classes import CLASSES
+from holo.osm.classes import ALL_CLASSES, CLASSES, class_geometry
 from holo.osm.index import MapIndex, tile_footprint
 from holo.osm.reader import OSMMap
 
@@ -40,7 +40,7 @@ MAX_RASTER_BYTES = 4 * 2**30
 #: Fractional bits of the fixed-point coordinates handed to cv2 (1/16 px).
 SHIFT = 4
 
-CACHE_VERSION = 3  # 3: 1 px roads kept as vectors (version 2 stored them as a band that warping broke up)
+CACHE_VERSION = 4  # 4: feature classes; 1 px lines of every line class kept as vectors
 
 #: Supersampled pixels rasterized at once while building a cache (bounds its memory).
 STRIP_PIXELS = 1 << 25
@@ -52,9 +52,11 @@ class OutsideMapWarning(UserWarning):
 
 def _check_classes(classes: tuple[str, ...] | list[str]) -> tuple[str, ...]:
     classes = tuple(classes)
-    unknown = [c for c in classes if c not in CLASSES]
+    unknown = [c for c in classes if c not in ALL_CLASSES]
     if unknown or not classes:
-        raise InputError(f"unknown map classes {unknown or classes!r}: choose from {', '.join(CLASSES)}")
+        raise InputError(f"unknown map classes {unknown or classes!r}: choose from {', '.join(ALL_CLASSES)}")
+    if len(set(classes)) != len(classes):
+        raise InputError(f"map classes {list(classes)}: each class may appear once")
     return classes
 
 
@@ -161,8 +163,10 @@ def rasterize_tile(
     """Draw the tile centred at world pose (x, y, yaw) directly from the vector map.
 
     Roads are 1 px polylines when ``road_width_m`` is None (HOLO's map input), otherwise buffered
-    to that width in metres with round caps (5 m for the segmentation targets); buildings are filled
-    with holes kept. A tile entirely outside the extract warns (``OutsideMapWarning``) and is zero.
+    to that width in metres with round caps (5 m for the segmentation targets); the feature classes'
+    lines likewise, 1 px or as bands of their class's width. Buildings and feature areas are filled
+    with holes kept, feature points as discs of their class's size. A tile entirely outside the
+    extract warns (``OutsideMapWarning``) and is zero.
     """
     return _rasterize(source, x, y, yaw, grid, road_width_m, _check_classes(classes))
 
@@ -194,11 +198,19 @@ def _rasterize(
         canvas = out[channel]
         if name == "building":
             _fill(canvas, [index.building_rings[i] for i in building_ids], x, y, yaw, grid)
-        elif road_width_m is None:
+        elif name == "road" and road_width_m is None:
             _draw_lines(canvas, [index.road_coords[i] for i in road_ids], x, y, yaw, grid)
-        else:
+        elif name == "road":
             rings = index.road_polygon_rings(road_width_m)
             _fill(canvas, [rings[i] for i in road_ids], x, y, yaw, grid)
+        else:
+            ids = index.query_features(name, x, y, yaw, grid, margin_m=grid.mpp + 4.0)
+            if class_geometry(name) == "line" and road_width_m is None:
+                lines = index.feature_lines(name)
+                _draw_lines(canvas, [lines[i] for i in ids], x, y, yaw, grid)
+            else:
+                rings = index.feature_rings(name, wide=road_width_m is not None)
+                _fill(canvas, [rings[i] for i in ids], x, y, yaw, grid)
     return out
 
 
@@ -223,9 +235,9 @@ class CityRaster:
     interpolated coverage crosses 1/2 close to the true edge, so edges land within a few hundredths of a
     tile pixel of direct rasterization.
 
-    1 px roads (``road_width_m`` None) are kept as world centre lines (``road_lines``) and drawn into
-    each tile exactly as ``rasterize_tile`` draws them: a warped, thresholded 1 px band breaks up
-    wherever the line falls between the raster's pixel centres.
+    1 px lines (``road_width_m`` None: roads and the feature classes' lines) are kept as world lines
+    (``lines``, per class) and drawn into each tile exactly as ``rasterize_tile`` draws them: a warped,
+    thresholded 1 px band breaks up wherever the line falls between the raster's pixel centres.
     """
 
     data: np.ndarray
@@ -236,7 +248,7 @@ class CityRaster:
     road_width_m: float | None
     tile_mpp: float
     alignment: dict | None = None  # the map's Alignment fields, for provenance
-    road_lines: list[np.ndarray] = field(default_factory=list)  # [N, 2] world metres per 1 px road
+    lines: dict[str, list[np.ndarray]] = field(default_factory=dict)  # per 1 px line class: [N, 2] metres
 
     def georeference(self) -> Alignment | None:
         """The ``Alignment`` of the map's metric frame to WGS84, None for a raster without one."""
@@ -249,10 +261,14 @@ class CityRaster:
         return Alignment(**a)
 
     def __post_init__(self) -> None:
-        vector = self.road_width_m is None and "road" in self.classes
-        self._line_channel = self.classes.index("road") if vector else None
-        self._area_channels = [c for c in range(len(self.classes)) if c != self._line_channel]
-        self._road_tree = shapely.STRtree([shapely.LineString(line) for line in self.road_lines])
+        self._line_channels = {
+            self.classes.index(name): name for name in _vector_classes(self.classes, self.road_width_m)
+        }
+        self._area_channels = [c for c in range(len(self.classes)) if c not in self._line_channels]
+        self._line_trees = {
+            name: shapely.STRtree([shapely.LineString(line) for line in self.lines.get(name, [])])
+            for name in self._line_channels.values()
+        }
 
     @classmethod
     def build(
@@ -267,7 +283,7 @@ class CityRaster:
     ) -> CityRaster:
         """Rasterize the whole map for tiles of ``mpp`` m/px.
 
-        1 px roads (``road_width_m`` None) are kept as vectors, not rasterized. ``margin_m`` pads the
+        1 px lines (``road_width_m`` None) are kept as vectors, not rasterized. ``margin_m`` pads the
         data bounds (at least half a road width is always added).
         """
         classes = _check_classes(classes)
@@ -279,8 +295,8 @@ class CityRaster:
         index = source.index if isinstance(source, OSMMap) else source
         if index.bounds is None:
             raise InputError(f"map {index.map.source or ''} has no roads or buildings to rasterize")
-        vector = road_width_m is None and "road" in classes
-        areas = tuple(c for c in classes if not (vector and c == "road"))
+        vector = _vector_classes(classes, road_width_m)
+        areas = tuple(c for c in classes if c not in vector)
         stored = mpp / oversample
         pad = margin_m + (road_width_m or mpp) / 2.0 + mpp
         xmin, ymin, xmax, ymax = index.bounds
@@ -309,7 +325,9 @@ class CityRaster:
                 fine[c] *= 255
                 data[r0 : r0 + h, :, c] = cv2.resize(fine[c], (width, h), interpolation=cv2.INTER_AREA)
         alignment = {k: v for k, v in vars(index.map.alignment).items() if not k.startswith("_")}
-        lines = list(index.road_coords) if vector else []
+        lines = {
+            name: list(index.road_coords) if name == "road" else index.feature_lines(name) for name in vector
+        }
         return cls(data, stored, x0, y_top, classes, road_width_m, mpp, alignment, lines)
 
     @property
@@ -364,11 +382,13 @@ class CityRaster:
             )
             cv2.threshold(warped, 127, 1, cv2.THRESH_BINARY, dst=warped)  # half coverage -> 1
             out[self._area_channels] = warped.reshape(grid.height, grid.width, -1).transpose(2, 0, 1)
-        if self._line_channel is not None:
-            # Envelopes only (no predicate): a road drawn needlessly lands outside the tile, so the
-            # lines are those of rasterize_tile, which keeps only roads within a pixel of the tile.
-            near = self._road_tree.query(tile_footprint(x, y, yaw, grid, grid.mpp))
-            _draw_lines(out[self._line_channel], [self.road_lines[i] for i in near], x, y, yaw, grid)
+        if self._line_channels:
+            # Envelopes only (no predicate): a line drawn needlessly lands outside the tile, so the
+            # lines are those of rasterize_tile, which keeps only lines within a pixel of the tile.
+            footprint = tile_footprint(x, y, yaw, grid, grid.mpp)
+            for channel, name in self._line_channels.items():
+                near = self._line_trees[name].query(footprint)
+                _draw_lines(out[channel], [self.lines[name][i] for i in near], x, y, yaw, grid)
 
     def save(self, path: str | os.PathLike) -> None:
         """Write the cache to ``path`` (compressed .npz) atomically."""
@@ -383,15 +403,10 @@ class CityRaster:
             "tile_mpp": self.tile_mpp,
             "alignment": self.alignment,
         }
-        # The 1 px road lines, concatenated, with each line's end index.
-        road_xy = np.concatenate(self.road_lines) if self.road_lines else np.zeros((0, 2))
-        road_ends = np.cumsum([len(line) for line in self.road_lines], dtype=np.int64)
-        arrays = {
-            "data": self.data,
-            "road_xy": road_xy,
-            "road_ends": road_ends,
-            "meta": np.array(json.dumps(meta)),
-        }
+        arrays = {"data": self.data, "meta": np.array(json.dumps(meta))}
+        for name, lines in self.lines.items():  # each class's 1 px lines, concatenated, with their ends
+            arrays[f"lines_{name}_xy"] = np.concatenate(lines) if lines else np.zeros((0, 2))
+            arrays[f"lines_{name}_ends"] = np.cumsum([len(line) for line in lines], dtype=np.int64)
         atomic_write(Path(path), lambda f: _write_npz(f, arrays))
 
     @classmethod
@@ -403,7 +418,9 @@ class CityRaster:
                 meta = json.loads(str(z["meta"]))
                 version, shape = meta.get("version"), meta.get("shape")
                 if version == CACHE_VERSION:  # older files lack arrays: report their version instead
-                    data, road_xy, road_ends = z["data"], z["road_xy"], z["road_ends"]
+                    data = z["data"]
+                    vector = _vector_classes(tuple(meta["classes"]), meta["road_width_m"])
+                    line_arrays = {n: (z[f"lines_{n}_xy"], z[f"lines_{n}_ends"]) for n in vector}
             fields = (
                 meta["mpp"],
                 meta["x0"],
@@ -422,8 +439,11 @@ class CityRaster:
             raise InputError(
                 f"{path}: map cache raster {data.dtype}{list(data.shape)} does not match {shape}"
             )
-        if road_xy.shape != (road_ends[-1] if len(road_ends) else 0, 2):
-            raise InputError(f"{path}: map cache road lines {road_xy.shape} do not match their ends")
+        lines = {}
+        for name, (xy, ends) in line_arrays.items():
+            if xy.shape != (ends[-1] if len(ends) else 0, 2):
+                raise InputError(f"{path}: map cache {name} lines {xy.shape} do not match their ends")
+            lines[name] = np.split(xy, ends[:-1]) if len(ends) else []
         mpp, x0, y_top, classes, road_width_m, tile_mpp = fields
         return cls(
             data,
@@ -434,5 +454,10 @@ class CityRaster:
             road_width_m,
             float(tile_mpp),
             meta.get("alignment"),
-            np.split(road_xy, road_ends[:-1]) if len(road_ends) else [],
+            lines,
         )
+
+
+def _vector_classes(classes: tuple[str, ...], road_width_m: float | None) -> tuple[str, ...]:
+    """The classes a raster keeps as 1 px vector lines: every line class when lines are 1 px wide."""
+    return tuple(c for c in classes if road_width_m is None and class_geometry(c) == "line")

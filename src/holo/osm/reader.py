@@ -1,8 +1,11 @@
-"""Reading drivable roads and building footprints from OSM files (.osm, .osm.bz2, .osm.pbf) with pyosmium.
+"""Reading drivable roads, building footprints and the feature classes from OSM files (.osm, .osm.bz2,
+.osm.pbf) with pyosmium.
 
 Roads are ``highway`` ways of the configured classes, kept as polylines. Buildings are closed
 ``building`` ways and ``type=multipolygon`` relations with a ``building`` tag, as polygons with holes
-(relations are assembled into rings by libosmium's area assembler). Underground elements are skipped;
+(relations are assembled into rings by libosmium's area assembler). Elements of the feature classes
+(``holo.osm.classes.FEATURE_CLASSES``) are kept as points (nodes), lines (ways) or areas (closed ways
+and multipolygon relations), each in the first class whose tags match. Underground elements are skipped;
 ways with nodes missing from the extract and relations that cannot be assembled are dropped and
 counted. All coordinates are projected in one vectorised call through an ``Alignment``.
 """
@@ -23,9 +26,9 @@ import shapely
 from holo.errors import InputError
 from holo.log import progress_bar
 from holo.osm.align import Alignment, resolve_origin
-from holo.osm.classes import DEFAULT_ROAD_CLASSES
+from holo.osm.classes import DEFAULT_ROAD_CLASSES, FEATURE_CLASSES, FeatureClass
 from holo.osm.index import MapIndex
-from holo.osm.types import Building, Road
+from holo.osm.types import Building, MapFeature, Road
 
 #: Refuse alignments whose origin lies farther than this from every element (a wrong city, swapped lat/lon).
 MAX_ORIGIN_DISTANCE_M = 50_000.0
@@ -48,10 +51,13 @@ class OSMStats:
     roads_by_class: dict[str, int] = field(default_factory=dict)
     buildings_from_ways: int = 0
     buildings_from_relations: int = 0
+    features_by_class: dict[str, int] = field(default_factory=dict)
     skipped_underground: int = 0
     dropped_missing_nodes: int = 0  # roads and building ways referencing nodes absent from the file
     dropped_unclosed: int = 0  # building ways that are not closed rings
     dropped_incomplete_relations: int = 0  # multipolygons libosmium could not assemble (members missing)
+    skipped_features_underground: int = 0
+    dropped_features: int = 0  # feature ways with nodes missing or open area rings
 
     @property
     def buildings(self) -> int:
@@ -63,7 +69,7 @@ class OSMStats:
 
 @dataclass
 class OSMMap:
-    """Roads and buildings of one OSM file in a dataset's metric frame."""
+    """Roads, buildings and feature-class elements of one OSM file in a dataset's metric frame."""
 
     roads: list[Road]
     buildings: list[Building]
@@ -71,6 +77,7 @@ class OSMMap:
     alignment: Alignment
     bounds: tuple[float, float, float, float] | None  # (xmin, ymin, xmax, ymax) metres; None if empty
     source: str = ""
+    features: list[MapFeature] = field(default_factory=list)
 
     @cached_property
     def index(self) -> MapIndex:
@@ -90,6 +97,11 @@ def _is_underground(tags: dict[str, str]) -> bool:
         or tags.get("location") in ("underground", "underwater")
         or tags.get("tunnel") in ("yes", "culvert")
     )
+
+
+def _feature_class(tags, geometry: str, classes: tuple[FeatureClass, ...]) -> FeatureClass | None:
+    """The first of ``classes`` of this geometry whose tags match, else None."""
+    return next((c for c in classes if c.geometry == geometry and c.matches(tags)), None)
 
 
 def _road(osm_id: int, tags: dict[str, str], coords: np.ndarray) -> Road:
@@ -125,11 +137,13 @@ def read_osm(
     skip_underground: bool = True,
     max_origin_distance_m: float = MAX_ORIGIN_DISTANCE_M,
     progress: bool | None = None,
+    feature_classes: tuple[str, ...] | list[str] | None = None,
 ) -> OSMMap:
-    """Read roads and buildings of an OSM file, projected through ``alignment``.
+    """Read roads, buildings and feature-class elements of an OSM file, projected through ``alignment``.
 
     ``alignment`` is anything ``resolve_origin`` accepts; None centres a local ENU frame on the data.
-    ``road_classes`` defaults to ``DEFAULT_ROAD_CLASSES``. Underground means ``layer < 0``,
+    ``road_classes`` defaults to ``DEFAULT_ROAD_CLASSES``, ``feature_classes`` (names of
+    ``FEATURE_CLASSES``) to all of them. Underground means ``layer < 0``,
     ``location=underground|underwater`` or ``tunnel=yes|culvert``. ``progress`` False hides the progress
     bar (``holo.log.progress_bar``: drawn only on a terminal). Unreadable files and origins farther than ``max_origin_distance_m`` from all
     the data raise ``InputError``.
@@ -137,6 +151,12 @@ def read_osm(
     path = Path(path)
     _check_path(path)
     classes = frozenset(DEFAULT_ROAD_CLASSES if road_classes is None else road_classes)
+    names = tuple(FEATURE_CLASSES) if feature_classes is None else tuple(feature_classes)
+    unknown = [n for n in names if n not in FEATURE_CLASSES]
+    if unknown:
+        raise InputError(f"unknown feature classes {unknown}: choose from {', '.join(FEATURE_CLASSES)}")
+    wanted = tuple(FEATURE_CLASSES[n] for n in names)
+    area_keys = sorted({"building", *(k for c in wanted if c.geometry == "area" for k, _ in c.tags)})
     stats = OSMStats()
     road_meta: list[tuple[int, dict[str, str]]] = []
     building_meta: list[tuple[int, dict[str, str], bool]] = []  # (osm id, tags, from relation)
@@ -145,6 +165,11 @@ def read_osm(
     road_lonlat: list[list[tuple[float, float]]] = []
     building_rings: list[list[list[list[tuple[float, float]]]]] = []
     expected_relations: set[int] = set()
+    # Feature elements: (osm id, class, tags, geometry) and, like buildings, polygons of rings (a point
+    # and a line are one polygon of one ring).
+    feature_meta: list[tuple[int, str, dict[str, str], str]] = []
+    feature_rings: list[list[list[list[tuple[float, float]]]]] = []
+    expected_areas: dict[int, FeatureClass] = {}
 
     def way_coords(way: osmium.osm.Way) -> list[tuple[float, float]] | None:
         nodes = way.nodes
@@ -154,7 +179,7 @@ def read_osm(
         return [(n.lon, n.lat) for n in nodes]
 
     try:
-        processor = osmium.FileProcessor(str(path)).with_areas(osmium.filter.KeyFilter("building"))
+        processor = osmium.FileProcessor(str(path)).with_areas(osmium.filter.KeyFilter(*area_keys))
         bar = progress_bar(desc=f"reading {path.name}", unit=" objects", disable=progress is False)
         count = 0
         for count, obj in enumerate(processor, 1):
@@ -163,11 +188,21 @@ def read_osm(
             kind = obj.type_str()
             if kind == "n":
                 stats.nodes += 1
+                if wanted and len(obj.tags):
+                    fc = _feature_class(obj.tags, "point", wanted)
+                    if fc is not None and obj.location.valid():
+                        feature_meta.append((obj.id, fc.name, dict(obj.tags), "point"))
+                        feature_rings.append([[[(obj.location.lon, obj.location.lat)]]])
             elif kind == "w":
                 stats.ways += 1
                 tags = obj.tags
                 is_road = tags.get("highway") in classes
                 is_building = tags.get("building", "no") != "no"
+                feature = None
+                if wanted and not is_building:
+                    feature = _feature_class(tags, "line", wanted) or _feature_class(tags, "area", wanted)
+                if feature is not None:
+                    _way_feature(obj, feature, stats, skip_underground, feature_meta, feature_rings)
                 if not (is_road or is_building):
                     continue
                 tags = dict(tags)
@@ -196,6 +231,10 @@ def read_osm(
                         stats.skipped_underground += 1
                     else:
                         expected_relations.add(obj.id)
+                elif tags.get("type") == "multipolygon" and wanted:
+                    fc = _feature_class(tags, "area", wanted)
+                    if fc is not None and not (skip_underground and _is_underground(dict(tags))):
+                        expected_areas[obj.id] = fc
             elif kind == "a" and not obj.from_way() and obj.orig_id() in expected_relations:
                 polygons = [
                     [
@@ -208,18 +247,33 @@ def read_osm(
                     expected_relations.discard(obj.orig_id())
                     building_meta.append((obj.orig_id(), dict(obj.tags), True))
                     building_rings.append(polygons)
+            elif kind == "a" and not obj.from_way() and obj.orig_id() in expected_areas:
+                polygons = [
+                    [
+                        [(n.lon, n.lat) for n in outer],
+                        *([(n.lon, n.lat) for n in inner] for inner in obj.inner_rings(outer)),
+                    ]
+                    for outer in obj.outer_rings()
+                ]
+                if polygons:
+                    fc = expected_areas.pop(obj.orig_id())
+                    feature_meta.append((obj.orig_id(), fc.name, dict(obj.tags), "area"))
+                    feature_rings.append(polygons)
         bar.update(count % 10_000)
         bar.close()
     except (RuntimeError, osmium.InvalidLocationError) as exc:
         # libosmium reports corrupt or truncated input as RuntimeError subclasses, a coordinate that is
         # no number (lat="abc", "nan") as InvalidLocationError.
         raise InputError(f"{path}: cannot read OSM data ({exc})") from None
-    stats.dropped_incomplete_relations = len(expected_relations)
+    stats.dropped_incomplete_relations = len(expected_relations) + len(expected_areas)
 
     # Flatten every ring into one array so that the projection is a single vectorised call.
     rings = [np.asarray(r, dtype=np.float64).reshape(-1, 2) for r in road_lonlat]
     rings += [
-        np.asarray(ring, dtype=np.float64) for polys in building_rings for poly in polys for ring in poly
+        np.asarray(ring, dtype=np.float64)
+        for polys in (*building_rings, *feature_rings)
+        for poly in polys
+        for ring in poly
     ]
     lonlat = np.concatenate(rings) if rings else np.zeros((0, 2))
     if alignment is None:
@@ -245,12 +299,41 @@ def read_osm(
         parts = [shapely.Polygon(next(pieces), [next(pieces) for _ in poly[1:]]) for poly in polys]
         geom = parts[0] if len(parts) == 1 else shapely.MultiPolygon(parts)
         buildings.append(Building(osm_id=osm_id, polygon=geom, height=_height(tags), tags=tags))
+    features = []
+    for (osm_id, name, tags, geometry), polys in zip(feature_meta, feature_rings, strict=True):
+        parts = [[next(pieces) for _ in poly] for poly in polys]
+        if geometry == "point":
+            geom = shapely.Point(parts[0][0][0])
+        elif geometry == "line":
+            geom = shapely.LineString(parts[0][0])
+        else:
+            polygons = [shapely.Polygon(p[0], p[1:]) for p in parts]
+            geom = polygons[0] if len(polygons) == 1 else shapely.MultiPolygon(polygons)
+        features.append(MapFeature(osm_id, name, geom, tags))
+        stats.features_by_class[name] = stats.features_by_class.get(name, 0) + 1
     stats.roads = len(roads)
     for road in roads:
         stats.roads_by_class[road.highway] = stats.roads_by_class.get(road.highway, 0) + 1
     stats.buildings_from_ways = sum(1 for _, _, rel in building_meta if not rel)
     stats.buildings_from_relations = sum(1 for _, _, rel in building_meta if rel)
-    return OSMMap(roads, buildings, stats, alignment, bounds, source=str(path))
+    return OSMMap(roads, buildings, stats, alignment, bounds, source=str(path), features=features)
+
+
+def _way_feature(way, fc: FeatureClass, stats: OSMStats, skip_underground: bool, meta, rings) -> None:
+    """Keep a way of a feature class: a line as it is, an area if its ring is closed."""
+    tags = dict(way.tags)
+    if skip_underground and _is_underground(tags):
+        stats.skipped_features_underground += 1
+        return
+    nodes = way.nodes
+    if (fc.geometry == "area" and not way.is_closed()) or not all(n.location.valid() for n in nodes):
+        stats.dropped_features += 1
+        return
+    coords = [(n.lon, n.lat) for n in nodes]
+    if len(coords) < (4 if fc.geometry == "area" else 2):
+        return
+    meta.append((way.id, fc.name, tags, fc.geometry))
+    rings.append([[coords]])
 
 
 def _check_origin_distance(

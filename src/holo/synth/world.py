@@ -2,8 +2,10 @@
 
 Roads become drivable surfaces (centrelines buffered to a width from the ``width`` / ``lanes`` tags
 or a per-class default), lane markings, sidewalks and terrain; buildings become extruded walls. Parked
-cars line the kerbs as occluders. Everything lies on the flat ground z = 0, which lets the renderer
-intersect the ground analytically and keep meshes for what stands on it (walls and cars).
+cars line the kerbs as occluders. Map features (``holo.osm.classes.FEATURE_CLASSES``) become what
+stands on the ground (trees, poles, barriers: meshes) and what is painted on it (grass, parking lots
+with their bays, footways, zebra crossings). Everything lies on the flat ground z = 0, which lets the
+renderer intersect the ground analytically and keep meshes for what stands on it.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import shapely
 from shapely.ops import substring
 
 from holo.errors import InputError
-from holo.osm.types import Building, Road
+from holo.osm.types import Building, MapFeature, Road
 
 #: Semantic class ids of the sidecar images and of the ground raster.
 CLASSES: dict[str, int] = {
@@ -29,6 +31,12 @@ CLASSES: dict[str, int] = {
     "terrain": 4,
     "building": 5,
     "car": 6,
+    "tree": 7,
+    "pole": 8,
+    "barrier": 9,
+    "crossing": 10,
+    "grass": 11,
+    "parking": 12,
 }
 
 #: Default total carriageway width (m) per OSM highway class when neither `width` nor `lanes` is set.
@@ -78,6 +86,12 @@ class WorldConfig:
     parked_car_spacing: float = 7.0
     parked_car_fraction: float = 0.4
     min_parking_road_width: float = 6.0
+    tree_trunk_height: tuple[float, float] = (2.0, 3.0)
+    tree_crown_radius: tuple[float, float] = (1.5, 3.0)
+    lamp_height: tuple[float, float] = (6.0, 8.0)
+    #: Nearest a tree or pole stands to the carriageway: one on it (as a real OSM traffic-signal node
+    #: on the road way) moves to the kerb.
+    kerb_clearance: float = 0.7
 
 
 @dataclass
@@ -90,6 +104,28 @@ class Walls:
     face_s0: np.ndarray  # [F] metres along the ring at the edge start (facade texture coordinate)
     face_p0: np.ndarray  # [F, 2] edge start
     face_dir: np.ndarray  # [F, 2] unit edge direction
+
+
+@dataclass
+class Props:
+    """Triangle mesh of what map features stand on the ground (trees, poles, barriers) with per-face
+    semantic class, linear albedo and whether the face glows after dark (lamp heads)."""
+
+    vertices: np.ndarray  # [V, 3] float64
+    faces: np.ndarray  # [F, 3] int32
+    face_class: np.ndarray  # [F] uint8, CLASSES id
+    face_albedo: np.ndarray  # [F, 3] float32
+    face_glow: np.ndarray  # [F] bool
+
+    @classmethod
+    def empty(cls) -> Props:
+        return cls(
+            np.zeros((0, 3)),
+            np.zeros((0, 3), np.int32),
+            np.zeros(0, np.uint8),
+            np.zeros((0, 3), np.float32),
+            np.zeros(0, bool),
+        )
 
 
 @dataclass
@@ -108,6 +144,11 @@ class World:
     parked_cars: np.ndarray  # [P, 3] x, y, yaw
     graph: nx.Graph
     config: WorldConfig = field(default_factory=WorldConfig)
+    features: list[MapFeature] = field(default_factory=list)
+    props: Props = field(default_factory=lambda: Props.empty())
+    #: Ground painted by the features, by kind (``GROUND_FEATURES``): grass, parking lots and their bay
+    #: lines, footways, zebra stripes.
+    ground_features: dict[str, shapely.Geometry] = field(default_factory=dict)
 
     @property
     def bounds(self) -> tuple[float, float, float, float]:
@@ -267,9 +308,16 @@ def car_footprints(cars: np.ndarray) -> np.ndarray:
 
 
 def build_world(
-    roads: list[Road], buildings: list[Building], seed: int, cfg: WorldConfig | None = None
+    roads: list[Road],
+    buildings: list[Building],
+    seed: int,
+    cfg: WorldConfig | None = None,
+    features: list[MapFeature] | None = None,
 ) -> World:
-    """Derive the true world from roads and buildings; missing building heights are sampled."""
+    """Derive the true world from roads, buildings and map features; missing building heights are
+    sampled. Features draw their sizes from a stream of their own, so they leave the rest as it was."""
+    from holo.synth.features import feature_world  # it meshes with this module's classes
+
     cfg = cfg or WorldConfig()
     roads = [r for r in roads if len(r.coords) >= 2 and r.line.length > 0.5]
     if not roads:
@@ -320,8 +368,13 @@ def build_world(
     shapely.prepare(junctions)
     shapely.prepare(built)
     cars = _parked_cars(roads, widths, junctions, cfg, rng)
+    kept_features, props, painted, standing = feature_world(
+        list(features or []), roads, widths, drivable, built, cfg, np.random.default_rng([seed, 1])
+    )
     if len(cars):
-        cars = cars[~shapely.intersects(built, car_footprints(cars))]
+        obstacles = shapely.union(built, standing)
+        shapely.prepare(obstacles)
+        cars = cars[~shapely.intersects(obstacles, car_footprints(cars))]
     return World(
         roads,
         kept,
@@ -335,4 +388,7 @@ def build_world(
         cars,
         graph,
         cfg,
+        kept_features,
+        props,
+        painted,
     )

@@ -8,17 +8,21 @@ for kinds of city that look unlike each other from a car.
 - ``suburb``: winding streets with many missing links (dead ends), detached houses on wide lots, many
   lots empty.
 - ``industrial``: large blocks of a few big, low halls far apart, four-lane arterials.
+
+Each preset also places map features its own way (``holo.synth.placement``): street trees, lamps,
+traffic lights, crossings, sidewalks, fences and hedges, parks, yards and parking lots.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import networkx as nx
 import numpy as np
 import shapely
 
-from holo.osm.types import Building, Road
+from holo.osm.types import Building, MapFeature, Road
+from holo.synth.placement import FeatureLayout, Lot, place_features
 from holo.synth.world import WorldConfig, road_width
 
 
@@ -44,6 +48,7 @@ class ProceduralConfig:
     storey_m: float = 3.0
     street_clearance: float = 0.0  # no building within this of a carriageway (a bent street's too)
     margin: float = 60.0
+    features: FeatureLayout = field(default_factory=FeatureLayout)
 
     def __post_init__(self) -> None:
         pairs = {"block_size": self.block_size, "lot_size": self.lot_size, "lot_gap": self.lot_gap}
@@ -75,6 +80,18 @@ PRESETS: dict[str, ProceduralConfig] = {
         empty_lot_fraction=0.12,
         levels=(1, 2),
         street_clearance=2.5,
+        features=FeatureLayout(
+            street_trees=0.75,
+            tree_gap=0.15,
+            yard_trees=0.9,
+            crossings=0.3,
+            fences=0.35,
+            front_barriers=0.15,
+            front_grass=True,
+            park_blocks=0.06,
+            empty_lot_park=0.3,
+            empty_lot_parking=0.15,
+        ),
     ),
     "suburb": ProceduralConfig(
         blocks=(5, 5),
@@ -91,6 +108,23 @@ PRESETS: dict[str, ProceduralConfig] = {
         empty_lot_fraction=0.35,
         levels=(1, 2),
         street_clearance=2.5,
+        features=FeatureLayout(
+            street_trees=0.5,
+            tree_gap=0.3,
+            yard_trees=1.4,
+            lamp_spacing=(30.0, 45.0),
+            lamp_missing=0.3,
+            lamps_both_sides=0.0,
+            signals=0.4,
+            crossings=0.15,
+            fences=0.5,
+            front_barriers=0.3,
+            hedge_share=0.6,
+            front_grass=True,
+            park_blocks=0.05,
+            empty_lot_park=0.2,
+            empty_lot_parking=0.05,
+        ),
     ),
     "industrial": ProceduralConfig(
         blocks=(3, 3),
@@ -105,6 +139,19 @@ PRESETS: dict[str, ProceduralConfig] = {
         levels=(2, 3),
         storey_m=4.0,
         street_clearance=2.5,
+        features=FeatureLayout(
+            street_trees=0.1,
+            tree_gap=0.4,
+            lamps_both_sides=1.0,
+            signals=0.6,
+            crossings=0.2,
+            fences=0.6,
+            front_barriers=0.5,
+            hedge_share=0.05,
+            empty_lot_park=0.0,
+            empty_lot_parking=0.6,
+            lot_parking=0.7,
+        ),
     ),
 }
 
@@ -116,10 +163,15 @@ def preset(name: str, **overrides: object) -> ProceduralConfig:
     return replace(PRESETS[name], **overrides)
 
 
-def procedural_city(seed: int, cfg: ProceduralConfig | None = None) -> tuple[list[Road], list[Building]]:
-    """Roads (one per grid edge, sharing the junction vertices) and buildings (lots of each block)."""
+def procedural_city(
+    seed: int, cfg: ProceduralConfig | None = None
+) -> tuple[list[Road], list[Building], list[MapFeature]]:
+    """Roads (one per grid edge, sharing the junction vertices), buildings (lots of each block) and map
+    features (``holo.synth.placement``). The features draw from a random stream of their own, so the
+    streets and the buildings are those of the same seed without them, but for the blocks left as parks."""
     cfg = cfg or ProceduralConfig()
     rng = np.random.default_rng(seed)
+    frng = np.random.default_rng([seed, 1])
     nx_, ny_ = cfg.blocks[0] + 1, cfg.blocks[1] + 1
     xs = np.concatenate([[0.0], np.cumsum(rng.uniform(*cfg.block_size, nx_ - 1))])
     ys = np.concatenate([[0.0], np.cumsum(rng.uniform(*(cfg.block_size_north or cfg.block_size), ny_ - 1))])
@@ -172,6 +224,8 @@ def procedural_city(seed: int, cfg: ProceduralConfig | None = None) -> tuple[lis
     )
     shapely.prepare(keep_out)
     buildings = []
+    lots: list[Lot] = []
+    parks: list[shapely.Polygon] = []
     bid = 1
     for i in range(nx_ - 1):
         for j in range(ny_ - 1):
@@ -179,20 +233,32 @@ def procedural_city(seed: int, cfg: ProceduralConfig | None = None) -> tuple[lis
             block = quad.buffer(-cfg.setback - 6.0, join_style="mitre")
             if block.is_empty or block.area < 200:
                 continue
-            for fp, levels in _block_buildings(block, cfg, rng):
-                if keep_out.intersects(fp):
+            park = frng.random() < cfg.features.park_blocks
+            if park:
+                parks.append(quad)
+            for cell, fp, levels, front in _block_buildings(block, quad, cfg, rng):
+                if park:
                     continue
-                tags = {"building": "yes", "building:levels": str(levels)}
-                buildings.append(Building(bid, fp, cfg.storey_m * levels, tags))
-                bid += 1
-    return roads, buildings
+                if fp is not None and keep_out.intersects(fp):
+                    fp = None
+                if fp is not None:
+                    tags = {"building": "yes", "building:levels": str(levels)}
+                    buildings.append(Building(bid, fp, cfg.storey_m * levels, tags))
+                    bid += 1
+                lots.append(Lot(cell, fp, front, i * ny_ + j))
+    features = place_features(roads, buildings, lots, parks, cfg.features, frng, wcfg)
+    return roads, buildings, features
 
 
 def _block_buildings(
-    block: shapely.Polygon, cfg: ProceduralConfig, rng: np.random.Generator
-) -> list[tuple[shapely.Polygon, int]]:
-    """(footprint, storeys) of one block: its bounding box cut into lots, a building on most of them."""
+    block: shapely.Polygon, quad: shapely.Polygon, cfg: ProceduralConfig, rng: np.random.Generator
+) -> list[tuple[shapely.Polygon, shapely.Polygon | None, int, tuple[float, float] | None]]:
+    """(lot, footprint or None, storeys, front) of one block: its bounding box cut into lots, a building
+    on most of them. A lot reaches out to the street (the edge of ``quad``, the block between the
+    streets' centrelines) where it lies on the block's edge; ``front`` points from a lot to its street
+    (None for an inner lot)."""
     x0, y0, x1, y1 = block.bounds
+    qx0, qy0, qx1, qy1 = quad.bounds
     long_x = (x1 - x0) >= (y1 - y0)
     if cfg.lot_rows is None:
         nlx = max(1, round((x1 - x0) / rng.uniform(*cfg.lot_size)))
@@ -204,7 +270,33 @@ def _block_buildings(
     out = []
     for a in range(nlx):
         for b in range(nly):
+            cell = shapely.intersection(
+                shapely.box(
+                    qx0 if a == 0 else lx[a],
+                    qy0 if b == 0 else ly[b],
+                    qx1 if a == nlx - 1 else lx[a + 1],
+                    qy1 if b == nly - 1 else ly[b + 1],
+                ),
+                quad,
+            )
+            sides = [
+                f
+                for f, on in (
+                    ((0.0, -1.0), b == 0),
+                    ((0.0, 1.0), b == nly - 1),
+                    ((-1.0, 0.0), a == 0),
+                    ((1.0, 0.0), a == nlx - 1),
+                )
+                if on
+            ]
+            if cfg.house_depth is not None:  # a house faces the street on its lot's outer side
+                if long_x:
+                    sides = [(0.0, -1.0) if b == 0 else (0.0, 1.0)]
+                else:
+                    sides = [(-1.0, 0.0) if a == 0 else (1.0, 0.0)]
+            front = sides[0] if sides else None
             if rng.random() < cfg.empty_lot_fraction:
+                out.append((cell, None, 0, front))
                 continue
             gap = rng.uniform(*cfg.lot_gap, 4)
             bx0, by0, bx1, by1 = lx[a] + gap[0], ly[b] + gap[1], lx[a + 1] - gap[2], ly[b + 1] - gap[3]
@@ -217,6 +309,7 @@ def _block_buildings(
                     bx0, bx1 = (bx0, min(bx1, bx0 + d)) if a == 0 else (max(bx0, bx1 - d), bx1)
             fp = shapely.intersection(shapely.box(bx0, by0, bx1, by1), block)
             if fp.geom_type != "Polygon" or fp.area < 30:
+                out.append((cell, None, 0, front))
                 continue
-            out.append((fp, int(rng.integers(cfg.levels[0], cfg.levels[1] + 1))))
+            out.append((cell, fp, int(rng.integers(cfg.levels[0], cfg.levels[1] + 1)), front))
     return out

@@ -57,16 +57,17 @@ def procedural(
     world_cfg: WorldConfig | None = None,
     name: str | None = None,
 ) -> Source:
-    """A procedural city (jittered grid of streets and building lots); ``name``: its preset's."""
+    """A procedural city (jittered grid of streets, building lots and map features); ``name``: its preset's."""
     cfg = cfg or ProceduralConfig()
-    roads, buildings = procedural_city(seed, cfg)
-    world = build_world(roads, buildings, seed, world_cfg)
+    roads, buildings, features = procedural_city(seed, cfg)
+    world = build_world(roads, buildings, seed, world_cfg, features)
     info = {
         "source": "procedural",
         "preset": name,
         "config": asdict(cfg),
         "roads": len(world.roads),
         "buildings": len(world.buildings),
+        "features": len(world.features),
     }
     location = f"procedural-{seed}" if name in (None, "dense") else f"procedural-{name}-{seed}"
     return Source(world, PROCEDURAL_ORIGIN, location, info)

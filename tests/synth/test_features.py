@@ -1,14 +1,18 @@
 """Map features in the true world: kept by the world builder, standing off the carriageway, meshed and
-painted where they are."""
+painted where they are, and written to the true-world and SD-map OSM files (read back with pyosmium)."""
 
 from __future__ import annotations
 
 import numpy as np
+import osmium
 import pytest
 import shapely
 
+from holo.errors import InputError
+from holo.geometry import LocalENU
 from holo.osm.classes import FEATURE_CLASSES
 from holo.osm.types import Building, MapFeature, Road
+from holo.synth.sdmap import TRUE_WORLD, ErrorModel, write_sdmap
 from holo.synth.world import CLASSES, build_world
 
 
@@ -91,3 +95,100 @@ def test_trees_and_poles_stay_off_the_carriageway_and_out_of_buildings():
     np.testing.assert_allclose(at[4], [20, 8])
     for f in w.features:
         assert w.drivable.distance(f.geometry) >= w.config.kerb_clearance - 1e-6
+
+
+ORIGIN = (60.1699, 24.9384)
+
+
+class _Elements(osmium.SimpleHandler):
+    """Tagged nodes and ways of an OSM file, read with pyosmium alone, in the ENU frame about ORIGIN."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.enu = LocalENU(*ORIGIN)
+        self.at: dict[int, np.ndarray] = {}
+        self.nodes: list[tuple[dict, np.ndarray]] = []
+        self.ways: list[tuple[dict, list[int]]] = []
+
+    def node(self, n) -> None:
+        xy = self.enu.to_enu_2d(np.array([n.location.lat]), np.array([n.location.lon]))[0]
+        self.at[n.id] = xy
+        if len(n.tags):
+            self.nodes.append((dict(n.tags), xy))
+
+    def way(self, w) -> None:
+        self.ways.append((dict(w.tags), [n.ref for n in w.nodes]))
+
+    def way_xy(self, refs: list[int]) -> np.ndarray:
+        return np.array([self.at[r] for r in refs])
+
+
+def _read(path) -> _Elements:
+    h = _Elements()
+    h.apply_file(str(path))
+    return h
+
+
+def _check_written(h: _Elements, features: list[MapFeature], shift: np.ndarray, tol: float) -> None:
+    """Each feature is one element with its tags, at its place (shifted by the drift) to ``tol``."""
+    feature_ways = [(t, refs) for t, refs in h.ways if "highway" not in t or t["highway"] == "footway"]
+    assert len(h.nodes) + len(feature_ways) == len(features)
+    for f in features:
+        if f.geometry.geom_type == "Point":
+            (xy,) = [xy for tags, xy in h.nodes if tags == f.tags]
+            assert np.hypot(*(xy - np.asarray(f.geometry.coords[0]) - shift)) < tol, f
+            continue
+        (refs,) = [refs for tags, refs in feature_ways if tags == f.tags]
+        xy = h.way_xy(refs)
+        if f.geometry.geom_type == "Polygon":
+            assert refs[0] == refs[-1]  # a closed way
+            want = np.asarray(f.geometry.exterior.coords)[:-1]
+            xy = xy[:-1]
+        else:
+            want = np.asarray(f.geometry.coords)
+        assert len(xy) == len(want), f
+        # Every vertex has its node (rings may start anywhere).
+        d = np.linalg.norm(xy[:, None] - want[None] - shift, axis=-1)
+        assert d.min(1).max() < tol and d.min(0).max() < tol, f
+
+
+def test_true_world_file_holds_every_feature_where_it_is(tmp_path):
+    w = build_world(_roads(), [], seed=0, features=one_of_each())
+    rec = write_sdmap(w, ORIGIN, tmp_path / "truth.osm", TRUE_WORLD, np.random.default_rng(0))
+    assert rec["features_total"] == 7 and rec["features_dropped"] == 0 and rec["features_unmapped"] == 0
+    h = _read(tmp_path / "truth.osm")
+    _check_written(h, w.features, np.zeros(2), 0.01)
+    assert {t.get("highway") for t, _ in h.ways if "highway" in t} == {"residential", "footway"}
+
+
+def test_sd_map_drifts_jitters_and_leaves_out_unmapped_features(tmp_path):
+    w = build_world(_roads(), [], seed=0, features=one_of_each())
+    model = ErrorModel(
+        drift_m=(3.0, -2.0), jitter_m=0.2, drop_roads=0.0, drop_buildings=0.0, drop_features=0.0
+    )
+    rec = write_sdmap(w, ORIGIN, tmp_path / "sd.osm", model, np.random.default_rng(1))
+    assert rec["features_unmapped"] == 1 and rec["features_dropped"] == 0
+    mapped = [f for f in w.features if f.mapped]
+    assert len(mapped) == 6
+    _check_written(_read(tmp_path / "sd.osm"), mapped, np.array([3.0, -2.0]), 1.0)
+
+
+def test_sd_map_drops_features_and_keeps_roads_as_without_them(tmp_path):
+    trees = [MapFeature(k, "tree", shapely.Point(k, 12.0), {"natural": "tree"}) for k in range(1, 200, 2)]
+    with_trees = build_world(_roads(), [], seed=0, features=trees)
+    bare = build_world(_roads(), [], seed=0)
+    model = ErrorModel(jitter_m=0.5, drop_features=0.5)
+    rec = write_sdmap(with_trees, ORIGIN, tmp_path / "a.osm", model, np.random.default_rng(2))
+    write_sdmap(bare, ORIGIN, tmp_path / "b.osm", model, np.random.default_rng(2))
+    a, b = _read(tmp_path / "a.osm"), _read(tmp_path / "b.osm")
+    kept = len(with_trees.features) - rec["features_dropped"]
+    assert len(a.nodes) == kept and 0.3 < kept / len(with_trees.features) < 0.7
+    # The features' random draws come after the roads': the roads' nodes are where they were.
+    ra = [a.way_xy(refs) for t, refs in a.ways if "highway" in t]
+    rb = [b.way_xy(refs) for t, refs in b.ways if "highway" in t]
+    assert len(ra) == len(rb) and all(np.array_equal(x, y) for x, y in zip(ra, rb, strict=True))
+
+
+def test_error_model_checks_the_feature_drop():
+    with pytest.raises(InputError, match="drop_features"):
+        ErrorModel(drop_features=1.0)

@@ -192,3 +192,26 @@ def test_sd_map_drops_features_and_keeps_roads_as_without_them(tmp_path):
 def test_error_model_checks_the_feature_drop():
     with pytest.raises(InputError, match="drop_features"):
         ErrorModel(drop_features=1.0)
+
+
+def test_a_world_from_osm_keeps_its_features(tmp_path):
+    """A procedural world's true-world file read back as an OSM extract: the same features, tagged and
+    placed as they were (in the extract's own frame)."""
+    from collections import Counter
+
+    from holo.synth.procedural import preset
+    from holo.synth.sources import from_osm, procedural
+
+    src = procedural(3, preset("us-grid", blocks=(2, 2)), name="us-grid")
+    write_sdmap(src.world, src.origin, tmp_path / "t.osm", TRUE_WORLD, np.random.default_rng(0))
+    back = from_osm(tmp_path / "t.osm", seed=0)
+    assert back.info["features"] == len(src.world.features) > 100
+    kinds = lambda w: Counter((f.cls, tuple(sorted(f.tags.items()))) for f in w.features)  # noqa: E731
+    assert kinds(back.world) == kinds(src.world)
+    trees = [
+        np.array([f.geometry.coords[0] for f in w.features if f.cls == "tree"])
+        for w in (src.world, back.world)
+    ]
+    shift = trees[1].mean(0) - trees[0].mean(0)
+    d = np.linalg.norm(trees[0][:, None] + shift - trees[1][None], axis=-1)
+    assert d.min(1).max() < 0.05

@@ -13,7 +13,6 @@ from dataclasses import replace
 
 import numpy as np
 import shapely
-import trimesh
 
 from holo.osm.types import MapFeature, Road
 from holo.synth.world import CLASSES, Props, WorldConfig
@@ -80,14 +79,37 @@ def _cylinder(n: int = 8) -> tuple[np.ndarray, np.ndarray]:
 @functools.cache
 def _box() -> tuple[np.ndarray, np.ndarray]:
     """A unit box centred on the origin in x and y, from z = 0 to 1."""
-    b = trimesh.creation.box(extents=(1.0, 1.0, 1.0))
-    return np.asarray(b.vertices) + np.array([0.0, 0.0, 0.5]), np.asarray(b.faces)
+    v = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (0.0, 1.0)])
+    quads = [[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]]
+    f = np.array([t for a, b, c, d in quads for t in ([a, b, c], [a, c, d])])
+    return v, f
 
 
 @functools.cache
 def _sphere() -> tuple[np.ndarray, np.ndarray]:
-    s = trimesh.creation.icosphere(subdivisions=1)
-    return np.asarray(s.vertices), np.asarray(s.faces)
+    """A unit icosphere: the icosahedron with each face cut in four (42 vertices, 80 faces)."""
+    g = (1 + 5**0.5) / 2
+    v = [[-1, g, 0], [1, g, 0], [-1, -g, 0], [1, -g, 0], [0, -1, g], [0, 1, g]]
+    v += [[0, -1, -g], [0, 1, -g], [g, 0, -1], [g, 0, 1], [-g, 0, -1], [-g, 0, 1]]
+    faces = [[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4], [11, 10, 2]]
+    faces += [[10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5]]
+    faces += [[2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1]]
+    verts = [np.asarray(p, float) / np.linalg.norm(p) for p in v]
+    mids: dict[tuple[int, int], int] = {}
+
+    def mid(a: int, b: int) -> int:
+        key = (min(a, b), max(a, b))
+        if key not in mids:
+            m = verts[a] + verts[b]
+            verts.append(m / np.linalg.norm(m))
+            mids[key] = len(verts) - 1
+        return mids[key]
+
+    out = []
+    for a, b, c in faces:
+        ab, bc, ca = mid(a, b), mid(b, c), mid(c, a)
+        out += [[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]
+    return np.array(verts), np.array(out)
 
 
 class _MeshBuilder:
@@ -152,6 +174,8 @@ def _off_carriageway(
     if not pts:
         return []
     xy = np.array([f.geometry.coords[0][:2] for f in pts])
+    shapely.prepare(drivable)
+    shapely.prepare(built)
     near = shapely.dwithin(drivable, shapely.points(xy), clearance)
     edge = drivable.boundary
     out = []
@@ -201,18 +225,16 @@ def _stripes(
         t = (b - a) / max(np.hypot(*(b - a)), 1e-9)
         n = np.array([-t[1], t[0]])
         half = w / 2 - 0.3
-        for off in np.arange(-half + wide / 2, half - wide / 2 + 1e-6, wide + gap):
-            m = c + n * off
-            corners = [
-                m + t * along / 2 + n * wide / 2,
-                m - t * along / 2 + n * wide / 2,
-                m - t * along / 2 - n * wide / 2,
-                m + t * along / 2 - n * wide / 2,
-            ]
-            bars.append(shapely.Polygon(corners))
+        m = c + n * np.arange(-half + wide / 2, half - wide / 2 + 1e-6, wide + gap)[:, None]
+        corner = np.array([t * along / 2 + n * wide / 2, -t * along / 2 + n * wide / 2])
+        bars.append(np.stack([m + corner[0], m + corner[1], m - corner[0], m - corner[1]], 1))
     if not bars:
         return shapely.Polygon()
-    return shapely.intersection(shapely.union_all(bars), drivable)
+    polys = shapely.polygons(np.concatenate(bars))
+    shapely.prepare(drivable)
+    inside = shapely.contains(drivable, polys)  # the prepared geometry comes first
+    polys[~inside] = shapely.intersection(polys[~inside], drivable)
+    return shapely.union_all(polys)
 
 
 def parking_bays(area: shapely.Geometry) -> shapely.Geometry:
@@ -241,11 +263,18 @@ def parking_bays(area: shapely.Geometry) -> shapely.Geometry:
             top = rows[-1] + deep
             segs.append([o + v * top, o + u * l1 + v * top])  # the bays' back line
         if segs:
-            lines = shapely.linestrings(np.array(segs))
-            out.append(
-                shapely.intersection(shapely.union_all(shapely.buffer(lines, paint / 2)), poly.buffer(-0.3))
-            )
+            paint_lines = shapely.MultiLineString(list(np.array(segs))).buffer(paint / 2, cap_style="flat")
+            out.append(shapely.intersection(paint_lines, poly.buffer(-0.3)))
     return shapely.union_all(out) if out else shapely.Polygon()
+
+
+def _by_width(paths: list[MapFeature]) -> dict[float, list[shapely.LineString]]:
+    """Footway lines by their paved width: the ``width`` tag, else the class's 2 m."""
+    out: dict[float, list[shapely.LineString]] = {}
+    for f in paths:
+        width = _float_tag(f.tags, "width") or 2.0
+        out.setdefault(width, []).extend(g for g in getattr(f.geometry, "geoms", [f.geometry]))
+    return out
 
 
 def _points(fs: list[MapFeature]) -> np.ndarray:
@@ -260,8 +289,8 @@ def feature_world(
     built: shapely.Geometry,
     cfg: WorldConfig,
     rng: np.random.Generator,
-) -> tuple[list[MapFeature], Props, dict[str, shapely.Geometry], shapely.Geometry]:
-    """The features the world keeps, their meshes, the ground they paint and their footprint on the
+) -> tuple[list[MapFeature], Props, dict[str, shapely.Geometry], list[shapely.Geometry]]:
+    """The features the world keeps, their meshes, the ground they paint and their footprints on the
     ground (trunks, poles, barriers: what a parked car must leave free)."""
     features = [f for f in features if f.geometry is not None and not f.geometry.is_empty]
     standing = [i for i, f in enumerate(features) if f.cls in ("tree", "pole")]
@@ -325,12 +354,13 @@ def feature_world(
 
     # Barriers: thin walls along their ways, stopping short of the carriageway.
     keep_clear = drivable.buffer(0.3)
+    shapely.prepare(keep_clear)
     box = _box()
     for f in by.get("barrier", []):
         kind = f.tags.get("barrier", "fence")
         height, thick = BARRIER_SIZE.get(kind, BARRIER_SIZE["fence"])
         height = _float_tag(f.tags, "height") or height
-        line = shapely.difference(f.geometry, keep_clear)
+        line = shapely.difference(f.geometry, keep_clear) if keep_clear.intersects(f.geometry) else f.geometry
         if line.is_empty:
             continue
         segs = []
@@ -373,8 +403,11 @@ def feature_world(
         "parking": areas(surface),
         "parking_bays": union([parking_bays(f.geometry) for f in surface]),
         "footway": union(
-            [f.geometry.buffer((_float_tag(f.tags, "width") or 2.0) / 2, cap_style="flat") for f in paths]
+            [
+                shapely.MultiLineString(lines).buffer(width / 2, cap_style="flat")
+                for width, lines in _by_width(paths).items()
+            ]
         ),
         "crossing": _stripes(by.get("crossing", []), roads, widths, drivable),
     }
-    return features, mb.build(), ground, union(foot)
+    return features, mb.build(), ground, foot

@@ -39,13 +39,15 @@ def from_osm(path: str | Path, seed: int, cfg: WorldConfig | None = None) -> Sou
     )
     lat, lon = LocalENU(first.alignment.lat0, first.alignment.lon0).to_geodetic(x0, y0, 0.0)[:2].tolist()
     osm = read_osm(path, resolve_origin(f"{lat!r},{lon!r}"), progress=False)
-    world = build_world(osm.roads, osm.buildings, seed, cfg)
+    # Map features where the reader classifies them (OSMMap.features).
+    world = build_world(osm.roads, osm.buildings, seed, cfg, osm.features)
     name = path.name.split(".")[0]
     info = {
         "source": "osm",
         "file": path.name,
         "roads": len(world.roads),
         "buildings": len(world.buildings),
+        "features": len(world.features),
         "attribution": "(c) OpenStreetMap contributors, ODbL",
     }
     return Source(world, (lat, lon), name, info)

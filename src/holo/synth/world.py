@@ -372,9 +372,11 @@ def build_world(
         list(features or []), roads, widths, drivable, built, cfg, np.random.default_rng([seed, 1])
     )
     if len(cars):
-        obstacles = shapely.union(built, standing)
-        shapely.prepare(obstacles)
-        cars = cars[~shapely.intersects(obstacles, car_footprints(cars))]
+        fps = car_footprints(cars)
+        free = ~shapely.intersects(built, fps)
+        if standing:
+            free[shapely.STRtree(standing).query(fps, predicate="intersects")[0]] = False
+        cars = cars[free]
     return World(
         roads,
         kept,

@@ -120,3 +120,20 @@ def test_stored_configs_get_the_defaults_they_predate():
     assert list(cfg.model.coarse.road.bands_m) == list(DEFAULT_ROAD.bands_m)
     with pytest.raises(InputError, match=r"checkpoint new\.ckpt: unknown config key 'model\.flux'"):
         from_container({"model": {"flux": 1}}, "checkpoint new.ckpt")
+
+
+def test_map_classes_set_the_model_channels_and_are_checked():
+    from holo.config import map_classes
+
+    cfg = apply_overrides(schema(), ["map.classes=[road,building,tree,pole]"])
+    assert map_classes(cfg) == ("road", "building", "tree", "pole") and cfg.model.n_classes == 4
+    assert map_classes(schema()) == ("road", "building") and schema().model.n_classes == 2
+    for classes, message in (
+        ("[building,road]", "must start with road, building"),
+        ("[road,building,tree,tree]", "each class once"),
+        ("[road,building,lamp]", r"unknown classes \['lamp'\]"),
+    ):
+        with pytest.raises(InputError, match=message):
+            map_classes(apply_overrides(schema(), [f"map.classes={classes}"]))
+    with pytest.raises(InputError, match=r"model\.n_classes is 3 but map\.classes names 2"):
+        map_classes(apply_overrides(schema(), ["model.n_classes=3"]))

@@ -11,7 +11,7 @@ import torch
 from omegaconf import DictConfig
 from torch.utils.data import default_collate
 
-from holo.config import grids
+from holo.config import grids, map_classes
 from holo.data.batch import camera_inputs
 from holo.data.calibration import check_camera, check_pose
 from holo.data.maps import prior_tile
@@ -53,7 +53,12 @@ class Localizer:
         self, osm: str | Path | OSMMap | CityRaster, origin: str | tuple[float, float] | None = None
     ) -> CityRaster:
         """The map-input raster of an OSM source (built once per source and kept)."""
+        classes = map_classes(self.cfg)
         if isinstance(osm, CityRaster):
+            if osm.classes != classes:
+                raise InputError(
+                    f"the map raster holds classes {list(osm.classes)}; this model reads {list(classes)}"
+                )
             return osm
         # An OSMMap is keyed by identity: the cache holds the map too, so its id cannot be reused.
         key = ("map", id(osm)) if isinstance(osm, OSMMap) else ("file", str(Path(osm).resolve()), str(origin))
@@ -62,8 +67,9 @@ class Localizer:
             if not isinstance(osm, OSMMap):
                 if origin is None:
                     raise InputError(f"an origin (city name or 'LAT,LON') is needed to align {osm}")
-                osm = read_osm(osm, resolve_origin(origin), progress=False)
-            self._rasters[key] = (source, CityRaster.build(osm, self.map_grid.mpp, road_width_m=None))
+                osm = read_osm(osm, resolve_origin(origin), progress=False, feature_classes=classes[2:])
+            raster = CityRaster.build(osm, self.map_grid.mpp, road_width_m=None, classes=classes)
+            self._rasters[key] = (source, raster)
         return self._rasters[key][1]
 
     def _check(self, name: str, a: np.ndarray, shape: tuple) -> np.ndarray:

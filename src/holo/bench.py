@@ -54,12 +54,13 @@ def _synthetic_batch(cfg: DictConfig, batch_size: int) -> dict[str, torch.Tensor
     g = torch.Generator().manual_seed(0)
     rel = SE2(torch.tensor([[3.0, -2.0, 0.1]], dtype=torch.float64).expand(batch_size, 3))
     h_gt = relative_pose_to_homography(rel, bev, map_grid)
-    raster = (torch.rand(batch_size, 2, map_grid.height, map_grid.width, generator=g) > 0.8).float()
+    c = int(cfg.model.n_classes)
+    raster = (torch.rand(batch_size, c, map_grid.height, map_grid.width, generator=g) > 0.8).float()
     batch = {
         **{key: v[None].expand(batch_size, *v.shape).contiguous() for key, v in cams.items()},
         "map": raster,
         "map_target": raster.clone(),
-        "bev_target": (torch.rand(batch_size, 2, bev.height, bev.width, generator=g) > 0.8).float(),
+        "bev_target": (torch.rand(batch_size, c, bev.height, bev.width, generator=g) > 0.8).float(),
         "pose_gt_tile": rel.data.float(),
         "H_gt": h_gt.float(),
         "corners_gt": homography_to_corners(h_gt, bev.corners_px(torch.float64)).float(),

@@ -5,7 +5,7 @@ for an oracle model). Outputs, for a model that regresses its pose (HOLO, HOLO-C
 [B, I, 4, 2] (map-tile pixels, TL, TR, BL, BR), ``pose_tile`` [B, I, 3] and ``homography`` [B, I, 3, 3]
 per iteration. A model whose estimate is the exhaustive search's (``model.coarse`` with
 ``refine_iterations: 0``, or ``model.name: template`` on a camera BEV) exports its network up to
-``bev_logits`` [B, 2, Hb, Wb]: the search has no weights and runs on FFTs, which ONNX lacks, so
+``bev_logits`` [B, C, Hb, Wb]: the search has no weights and runs on FFTs, which ONNX lacks, so
 ``holo.inference.onnx.OnnxModel`` runs it in PyTorch on the graph's output. The experiment config is
 stored in the file (metadata ``holo_config``): the file alone is a model.
 """

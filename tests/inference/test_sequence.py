@@ -235,3 +235,36 @@ def test_the_first_keyframe_is_resolved_by_the_next_ones():
 def test_a_negative_future_is_refused():
     with pytest.raises(InputError, match=r"sequence\.future must be >= 0"):
         SequenceFusion(_volume(), 2, 30.0, -20.0, future=-1)
+
+
+def test_correlated_evidence_widens_the_fused_spread_and_keeps_the_estimate():
+    """A car standing still sees the same street four times: evidence worth one keyframe. Counted as
+    independent it narrows the spread by about 2 (sqrt 4); with correlation near 1 the spread is the
+    one keyframe's. The estimate is the same either way."""
+    vol = _volume()
+    p = torch.tensor([0.0, 0.0, 0.1], dtype=torch.float64)
+    truth = p + torch.tensor([2.0, -1.0, 0.0], dtype=torch.float64)
+    # A Gaussian posterior of a few cells' spread, nowhere near the floor.
+    idx, _ = vol.cell_of(SE2(truth).relative_to(SE2(p)).data[None].float())
+    n_yaw, ns, _ = vol.volume_shape
+    k, (i, j) = int(idx) // (ns * ns), divmod(int(idx) % (ns * ns), ns)
+    kk, ii, jj = torch.meshgrid(torch.arange(n_yaw), torch.arange(ns), torch.arange(ns), indexing="ij")
+    score = vol.mask((-300.0 * ((ii - i) ** 2 + (jj - j) ** 2 + (kk - k) ** 2) / 18.0)[None].float(), p[2:3])[
+        0
+    ]
+    spreads, poses = {}, {}
+    for rho in (0.0, 0.999):
+        fusion = SequenceFusion(vol, 3, 300.0, -20.0, correlation=rho)
+        for _ in range(4):
+            (ready,) = fusion.push(None, "still", score, p, p)
+        _, pose, _, spread = fusion.estimates([ready])
+        spreads[rho], poses[rho] = spread[0], pose[0]
+    alone = SequenceFusion(vol, 0, 300.0, -20.0)
+    (ready,) = alone.push(None, "still", score, p, p)
+    single = alone.estimates([ready])[3][0]
+    assert torch.allclose(poses[0.0], poses[0.999], atol=1e-4)
+    assert torch.allclose(spreads[0.999], single, rtol=0.01)
+    ratio = spreads[0.0] / single
+    assert (ratio > 0.4).all() and (ratio < 0.65).all()
+    with pytest.raises(InputError, match=r"sequence.correlation must be in \[0, 1\)"):
+        SequenceFusion(vol, 3, 300.0, -20.0, correlation=1.0)

@@ -118,9 +118,11 @@ def test_fitted_class_models_recover_the_world():
         road=ClassModel(bands_m=(2.0, 5.0), probs=(0.5, 0.5, 0.5), marginal=0.5),
         building=ClassModel(bands_m=(0.0,), probs=(0.5, 0.5), marginal=0.5),
     )
-    (road,), (building,) = fit_class_models(
+    fitted = fit_class_models(
         TemplateMatcher(bev, map_grid, 30.0, 30.0, **bands), [_batch(World(4), bev, map_grid, POSES)]
     )
+    assert list(fitted) == ["road", "building"]
+    (road,), (building,) = fitted["road"], fitted["building"]
     assert road.probs[0] > 0.95 and 0.2 < road.probs[1] < 0.8 and road.probs[2] < 0.05
     assert building.probs[0] > 0.9 and building.probs[1] < 0.05 and 0 < road.marginal < 0.5
 
@@ -284,7 +286,8 @@ def test_range_rings_fit_a_blurred_far_bev_apart_and_equal_models_change_nothing
     blurred = dict(
         batch, bev_target=torch.where(near, batch["bev_target"], torch.full_like(batch["bev_target"], 0.3))
     )
-    road, building = fit_class_models(matcher, [blurred])
+    fitted = fit_class_models(matcher, [blurred])
+    road, building = fitted["road"], fitted["building"]
     assert road[0].probs[0] > 0.95 and road[0].probs[2] < 0.05
     assert all(abs(p - 0.3) < 0.02 for p in (*road[1].probs, *building[1].probs))
 
@@ -398,3 +401,40 @@ def test_posterior_nll_is_the_true_cells_log_softmax_and_its_gradient_finds_the_
     _check_found({"pose_tile": [found()]}, batch["pose_gt_tile"], map_grid, 2.0)
     with pytest.raises(InputError, match="search_temperature"):
         matcher.posterior_nll(batch["bev_target"], batch["map"], batch["pose_gt_tile"], 0.0)
+
+
+class _Avenue:
+    """One straight road along the tile's forward axis and trees beside it at irregular places: with
+    roads and buildings alone every position along it scores the same."""
+
+    trees = torch.tensor([[-41.0, 6.5], [-27.5, -6.0], [-9.0, 7.0], [4.5, -6.5], [17.0, 6.0], [38.5, -7.0]])
+
+    def masks(self, fl: torch.Tensor, line: bool) -> torch.Tensor:
+        road = fl[:, 1].abs() <= (0.5 if line else 3.5)
+        tree = (fl[:, None] - self.trees.double()).norm(dim=-1).min(1).values <= 1.5
+        return torch.stack([road, torch.zeros_like(road), tree]).float()
+
+    def tile(self, grid: GridSpec, rel: torch.Tensor | None = None, line: bool = False) -> torch.Tensor:
+        fl = grid.pixel_to_metric(grid.pixel_centers(torch.float64)).reshape(-1, 2)
+        return self.masks(fl if rel is None else SE2(rel).apply(fl), line).view(3, grid.height, grid.width)
+
+
+def test_a_feature_class_places_the_car_along_a_road_that_roads_and_buildings_cannot():
+    bev, map_grid = GridSpec(128, 128, 0.5), GridSpec(128, 128, 1.0)
+    avenue, poses = _Avenue(), torch.tensor([[12.3, 0.0, 0.0], [-20.1, 0.0, 0.0], [5.7, 0.0, 0.0]])
+    batch = {
+        "map": avenue.tile(map_grid, line=True).expand(3, -1, -1, -1).float(),
+        "bev_target": torch.stack([avenue.tile(bev, p.double()) for p in poses]).float(),
+    }
+    tree = ClassModel(bands_m=(1.5,), probs=(0.9, 0.02), marginal=0.05)
+    with_trees = TemplateMatcher(bev, map_grid, 30.0, 5.0, features={"tree": tree}, **EXACT)
+    assert with_trees.class_names == ("road", "building", "tree")
+    found = with_trees(batch)["pose_tile"][0]
+    assert (found[:, :2] - poses[:, :2]).norm(dim=-1).max() < map_grid.mpp
+    two = {k: v[:, :2] for k, v in batch.items()}
+    along = (
+        TemplateMatcher(bev, map_grid, 30.0, 5.0, **EXACT)(two)["pose_tile"][0][:, 0] - poses[:, 0]
+    ).abs()
+    assert along.max() > 5.0  # ties along the road: the same position whatever the truth
+    with pytest.raises(InputError, match=r"batch\['map'\] must be \[B, 3, 128, 128\]"):
+        with_trees(two)

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 
 from holo.cli.args import count, positive
 from holo.errors import InputError
-from holo.osm.classes import CLASSES, DEFAULT_ROAD_CLASSES
+from holo.osm.classes import ALL_CLASSES, CLASSES, DEFAULT_ROAD_CLASSES
 
 log = logging.getLogger(__name__)
 
@@ -19,8 +19,18 @@ if TYPE_CHECKING:  # the readers, numpy and OpenCV load when a command runs, not
 
     from holo.geometry import GridSpec
 
-#: PNG colours (RGB) of the classes, drawn in this order over a white background.
-_COLOURS = {"building": (160, 160, 160), "road": (200, 40, 40)}
+#: PNG colours (RGB) of the classes, drawn in this order over a white background (areas first).
+_COLOURS = {
+    "green": (170, 215, 150),
+    "parking": (215, 205, 230),
+    "building": (160, 160, 160),
+    "footway": (230, 150, 60),
+    "barrier": (110, 70, 40),
+    "road": (200, 40, 40),
+    "crossing": (40, 40, 200),
+    "tree": (30, 120, 40),
+    "pole": (0, 0, 0),
+}
 
 
 def _pair(text: str, what: str) -> tuple[float, float]:
@@ -64,9 +74,12 @@ def _info(args: argparse.Namespace) -> int:
     print(
         f"buildings:  {st.buildings} ({st.buildings_from_ways} ways, {st.buildings_from_relations} multipolygons)"
     )
+    features = ", ".join(f"{k} {v}" for k, v in st.features_by_class.items()) or "none"
+    print(f"features:   {sum(st.features_by_class.values())} ({features})")
     print(
         f"dropped:    {st.dropped_missing_nodes} ways with missing nodes, {st.dropped_unclosed} unclosed building ways, "
-        f"{st.dropped_incomplete_relations} incomplete multipolygons; skipped {st.skipped_underground} underground"
+        f"{st.dropped_incomplete_relations} incomplete multipolygons, {st.dropped_features} feature ways; skipped "
+        f"{st.skipped_underground + st.skipped_features_underground} underground"
     )
     print(
         f"origin:     {a.name} (lat {a.lat0:.7f}, lon {a.lon0:.7f}){' UTM zone ' + str(a.utm_zone) if a.utm_zone else ''}"
@@ -80,7 +93,10 @@ def _info(args: argparse.Namespace) -> int:
             f"bbox (m):   x {xmin:.1f} .. {xmax:.1f}, y {ymin:.1f} .. {ymax:.1f} ({xmax - xmin:.0f} x {ymax - ymin:.0f} m)"
         )
         print(f"bbox (deg): lat {lat0:.6f} .. {lat1:.6f}, lon {lon0:.6f} .. {lon1:.6f}")
-    print(f"classes:    tile channels {', '.join(CLASSES)}; road classes {', '.join(args.road_classes_used)}")
+    print(
+        f"classes:    tile channels {', '.join(CLASSES)} (and any of {', '.join(ALL_CLASSES[2:])}); "
+        f"road classes {', '.join(args.road_classes_used)}"
+    )
     return 0
 
 
@@ -98,7 +114,7 @@ def _png(tile: np.ndarray, classes: tuple[str, ...]) -> bytes:
     import numpy as np
 
     rgb = np.full((*tile.shape[1:], 3), 255, np.uint8)
-    for name in ("building", "road"):
+    for name in _COLOURS:
         if name in classes:
             rgb[tile[classes.index(name)].astype(bool)] = _COLOURS[name]
     ok, buf = cv2.imencode(".png", rgb[..., ::-1])

@@ -139,3 +139,25 @@ def grids(cfg: DictConfig) -> tuple[GridSpec, GridSpec]:
         except (ValueError, AttributeError, TypeError) as exc:
             raise InputError(f"config field 'grid.{name}' is invalid: {exc}") from exc
     return out[0], out[1]
+
+
+def map_classes(cfg: DictConfig) -> tuple[str, ...]:
+    """``map.classes`` checked: the paper's ``road, building`` first, then distinct feature classes of
+    ``holo.osm.classes``, one model channel each (``model.n_classes``)."""
+    from holo.osm.classes import FEATURE_CLASSES
+
+    classes = tuple(str(c) for c in cfg.map.classes)
+    extra = classes[2:]
+    if classes[:2] != ("road", "building") or len(set(classes)) != len(classes):
+        raise InputError(
+            f"map.classes {list(classes)}: must start with road, building (the paper's map), each class once"
+        )
+    unknown = [c for c in extra if c not in FEATURE_CLASSES]
+    if unknown:
+        raise InputError(f"map.classes: unknown classes {unknown}; choose from {', '.join(FEATURE_CLASSES)}")
+    if int(cfg.model.n_classes) != len(classes):
+        raise InputError(
+            f"model.n_classes is {cfg.model.n_classes} but map.classes names {len(classes)} classes: leave "
+            "model.n_classes unset (it follows map.classes)"
+        )
+    return classes

@@ -23,6 +23,7 @@ def _deg2rad(deg: float) -> float:
 
 
 OmegaConf.register_resolver("holo.deg2rad", _deg2rad, replace=True)
+OmegaConf.register_resolver("holo.len", len, replace=True)
 
 
 @dataclass
@@ -50,6 +51,15 @@ class AugmentSection:
     bot_pct_lim: list[float] = field(default_factory=lambda: [0.0, 0.22])
     rot_lim_deg: list[float] = field(default_factory=lambda: [-5.4, 5.4])
     flip: bool = True
+
+
+@dataclass
+class MapSection:
+    """The map's classes (``holo.osm.classes``): the channels of the map tile, of its segmentation
+    target and of the BEV target, in this order. The paper's map is ``[road, building]``; further
+    classes follow them (docs/osm.md)."""
+
+    classes: list[str] = field(default_factory=lambda: ["road", "building"])
 
 
 @dataclass
@@ -179,6 +189,18 @@ def _building() -> ClassModelSection:
     return ClassModelSection([0.0, 1.0, 3.0], [0.974, 0.254, 0.032, 0.069], 0.358)
 
 
+def _point() -> ClassModelSection:
+    return ClassModelSection([0.5, 1.5, 3.0], [0.8, 0.4, 0.1, 0.02], 0.03)
+
+
+def _line() -> ClassModelSection:
+    return ClassModelSection([0.5, 1.5, 3.0], [0.8, 0.4, 0.1, 0.02], 0.05)
+
+
+def _area() -> ClassModelSection:
+    return ClassModelSection([0.0, 1.0, 3.0], [0.9, 0.3, 0.05, 0.02], 0.1)
+
+
 @dataclass
 class SearchSection:
     """The exhaustive search of BEV class probabilities against the SD-map tile (holo.models.template).
@@ -189,6 +211,15 @@ class SearchSection:
 
     road: ClassModelSection = field(default_factory=ClassModelSection)
     building: ClassModelSection = field(default_factory=_building)
+    # The feature classes' (used where ``map.classes`` names them): rough starting values by
+    # geometry, for ``holo fit-coarse`` to refit.
+    footway: ClassModelSection = field(default_factory=_line)
+    crossing: ClassModelSection = field(default_factory=_point)
+    parking: ClassModelSection = field(default_factory=_area)
+    green: ClassModelSection = field(default_factory=_area)
+    barrier: ClassModelSection = field(default_factory=_line)
+    tree: ClassModelSection = field(default_factory=_point)
+    pole: ClassModelSection = field(default_factory=_point)
     rings_m: list[float] = field(default_factory=list)  # range rings with their own class models
     yaw_step_deg: float = 1.0
     yaw_margin_deg: float = 3.0  # searched beyond the prior's yaw range
@@ -236,7 +267,7 @@ class ModelSection:
     name: str = "holo"  # holo | holo_ca | orienternet | template
     bev_input: str = "camera"  # camera | oracle (ground-truth BEV masks in place of camera features)
     feature_dim: int = 64  # C of Phi_bev and Phi_map
-    n_classes: int = 2
+    n_classes: int = "${holo.len:${map.classes}}"  # type: ignore[assignment]  # one per map class
     image_backbone: ImageBackboneSection = field(default_factory=ImageBackboneSection)
     lift: LiftSection = field(default_factory=LiftSection)
     bev_encoder: BevEncoderSection = field(default_factory=BevEncoderSection)
@@ -322,6 +353,9 @@ class SequenceSection:
     # not average out (a biased BEV): position_std_m = sqrt(posterior std^2 + floor^2). holo eval prints
     # the floor that makes 2 std hold 95 % of the errors; fit it on training drives.
     spread_floor_m: list[float] = field(default_factory=lambda: [0.0, 0.0])
+    # Neighbouring keyframes' evidence is correlated: the fused log-posterior of n keyframes is divided by
+    # 1 + correlation (n - 1), which widens its spread and leaves the estimate (holo.inference.sequence).
+    correlation: float = 0.0
     odometry_noise_pct: float = 0.0  # odometry error per axis, % of each increment's length
     odometry_noise_deg: float = 0.0  # and yaw error per increment
     odometry_scale_pct: float = 0.0  # per-drive wheel-scale error (std, % of every translation)
@@ -334,6 +368,7 @@ class HoloConfig:
 
     seed: int = 0
     grid: GridSection = field(default_factory=GridSection)
+    map: MapSection = field(default_factory=MapSection)
     data: DataSection = field(default_factory=DataSection)
     model: ModelSection = field(default_factory=ModelSection)
     loss: LossSection = field(default_factory=LossSection)

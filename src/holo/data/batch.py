@@ -2,7 +2,8 @@
 
 A batch is a dict of tensors. B is the batch size, N the number of cameras, H x W the network's image
 size (``data.image_size``), Hm x Wm the map tile and Hb x Wb the BEV grid (``grid.map``, ``grid.bev``;
-docs/conventions.md defines every frame).
+docs/conventions.md defines every frame), C the map classes (``map.classes``: road, building, then any
+feature classes).
 
 Inputs (``INPUT_KEYS``; the oracle variants read ``bev_target`` instead of the camera keys):
 
@@ -15,11 +16,11 @@ sensor2ego_rot [B, N, 3, 3]      camera -> ego rotation (ego: x forward, y left,
 sensor2ego_... [B, N, 3]         ``sensor2ego_trans``: camera centre in the ego frame, metres
 post_rot       [B, N, 3, 3]      original -> network image pixels: ``post_rot @ [u, v, 1] + post_trans``
 post_trans     [B, N, 3]         (resize, crop, flip, rotation of the preprocessing or augmentation)
-map            [B, 2, Hm, Wm]    SD-map tile at the prior, heading-up: roads (1 px lines), buildings; 0/1
+map            [B, C, Hm, Wm]    SD-map tile at the prior, heading-up: roads (1 px lines), buildings...; 0/1
 ============== ================= ==========================================================================
 
-Training targets (``TARGET_KEYS``): ``map_target`` [B, 2, Hm, Wm] (roads at their width), ``bev_target``
-[B, 2, Hb, Wb] (drivable area, buildings at the true pose), ``pose_gt_tile`` [B, 3] (true pose in the
+Training targets (``TARGET_KEYS``): ``map_target`` [B, C, Hm, Wm] (roads at their width), ``bev_target``
+[B, C, Hb, Wb] (drivable area, buildings... at the true pose), ``pose_gt_tile`` [B, 3] (true pose in the
 prior's tile frame: forward m, left m, yaw rad), ``H_gt`` [B, 3, 3] (BEV px -> map-tile px) and
 ``corners_gt`` [B, 4, 2] (the BEV corners in map-tile px). Datasets add ``pose_gt``, ``pose_prior``
 [B, 3] float64 in the world frame and ``index``, ``token``, ``location``.
@@ -47,9 +48,9 @@ SHAPES: dict[str, tuple[int | str, ...]] = {
     "sensor2ego_trans": ("B", "N", 3),
     "post_rot": ("B", "N", 3, 3),
     "post_trans": ("B", "N", 3),
-    "map": ("B", 2, "Hm", "Wm"),
-    "map_target": ("B", 2, "Hm", "Wm"),
-    "bev_target": ("B", 2, "Hb", "Wb"),
+    "map": ("B", "C", "Hm", "Wm"),
+    "map_target": ("B", "C", "Hm", "Wm"),
+    "bev_target": ("B", "C", "Hb", "Wb"),
     "pose_gt_tile": ("B", 3),
     "H_gt": ("B", 3, 3),
     "corners_gt": ("B", 4, 2),

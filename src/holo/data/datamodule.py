@@ -12,7 +12,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from torch.utils.data import ConcatDataset, DataLoader
 
-from holo.config import grids
+from holo.config import grids, map_classes
 from holo.data.augment import AugmentConfig
 from holo.data.dataset import LocalizationDataset, SampleConfig, collate
 from holo.data.frames import DatasetAdapter
@@ -95,13 +95,11 @@ def build_dataset(
     adapter: DatasetAdapter | None = None,
     maps: MapProvider | None = None,
 ) -> LocalizationDataset:
-    """A split's dataset from a full config (sections ``grid`` and ``data``)."""
+    """A split's dataset from a full config (sections ``grid``, ``map`` and ``data``)."""
     adapter = adapter or build_adapter(cfg.data)
     bev, map_grid = grids(cfg)
     maps = maps or MapProvider(
-        adapter,
-        cache_dir(cfg.data),
-        road_width_m=cfg.data.road_width_m,
+        adapter, cache_dir(cfg.data), road_width_m=cfg.data.road_width_m, classes=map_classes(cfg)
     )
     return LocalizationDataset(adapter, split, sample_config(cfg.data, cfg.seed), bev, map_grid, maps, train)
 

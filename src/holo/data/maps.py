@@ -2,12 +2,17 @@
 
 Per location four rasters are built once (``holo.osm.CityRaster``) and reused by every sample:
 
-- ``input``: the network's map input, OSM roads as 1 px lines and filled buildings, at the map mpp;
-- ``map_target``: map segmentation target, roads ``road_width_m`` wide (5 m, facts.md) + buildings;
-- ``bev_osm``: the same at the BEV mpp, for BEV targets (roads for ``osm_road``, buildings always);
+- ``input``: the network's map input, OSM roads (and the feature classes' lines) as 1 px lines,
+  filled buildings and areas, points as discs, at the map mpp;
+- ``map_target``: map segmentation target, roads ``road_width_m`` wide (5 m, facts.md), feature lines
+  as bands of their class's width, buildings, areas and discs as in the input;
+- ``bev_osm``: the same at the BEV mpp, for BEV targets (roads for ``osm_road``, the other classes
+  always);
 - ``bev_hd``: the HD-map drivable area at the BEV mpp (``hd_drivable``);
-- ``bev_truth``: the true world's roads and buildings at the BEV mpp (synthetic data), for BEV targets
-  that show what the cameras see rather than what the SD map says (``data.bev_buildings``).
+- ``bev_truth``: the true world's classes at the BEV mpp (synthetic data), for BEV targets that show
+  what the cameras see rather than what the SD map says (``data.bev_buildings``).
+
+Every raster but ``bev_hd`` holds the map classes (``map.classes``) in their order.
 """
 
 from __future__ import annotations
@@ -25,7 +30,7 @@ from holo.config.schema import DataSection
 from holo.data.frames import DatasetAdapter, LocationMaps
 from holo.errors import InputError
 from holo.geometry import GridSpec
-from holo.osm import Building, OSMMap, OSMStats, read_osm, resolve_origin
+from holo.osm import CLASSES, Building, OSMMap, OSMStats, read_osm, resolve_origin
 from holo.osm.raster import CACHE_VERSION, CityRaster, OutsideMapWarning
 
 log = logging.getLogger(__name__)
@@ -33,9 +38,9 @@ log = logging.getLogger(__name__)
 
 @dataclass
 class SampleTiles:
-    map_input: np.ndarray  # [2, Hm, Wm] at the prior
-    map_target: np.ndarray  # [2, Hm, Wm] at the prior
-    bev_target: np.ndarray  # [2, Hb, Wb] at the ground truth
+    map_input: np.ndarray  # [C, Hm, Wm] at the prior, one channel per map class
+    map_target: np.ndarray  # [C, Hm, Wm] at the prior
+    bev_target: np.ndarray  # [C, Hb, Wb] at the ground truth
 
 
 def prior_tile(raster: CityRaster, prior, grid: GridSpec, where: str) -> np.ndarray:
@@ -65,14 +70,20 @@ def polygons_as_map(polygons: list[shapely.Polygon], like: OSMMap) -> OSMMap:
 
 
 class MapProvider:
-    """Builds (or loads from ``cache_dir``) the rasters of each location and cuts sample tiles."""
+    """Builds (or loads from ``cache_dir``) the rasters of each location and cuts sample tiles of the
+    map ``classes`` (``map.classes``: road and building first)."""
 
     def __init__(
-        self, adapter: DatasetAdapter, cache_dir: Path, road_width_m: float = DataSection.road_width_m
+        self,
+        adapter: DatasetAdapter,
+        cache_dir: Path,
+        road_width_m: float = DataSection.road_width_m,
+        classes: tuple[str, ...] = CLASSES,
     ) -> None:
         self.adapter = adapter
         self.cache_dir = Path(cache_dir)
         self.road_width_m = road_width_m
+        self.classes = tuple(classes)
         self._rasters: dict[tuple, CityRaster] = {}
         self._maps: dict[str, tuple[LocationMaps, OSMMap]] = {}
         self._truth: dict[str, OSMMap] = {}
@@ -81,7 +92,12 @@ class MapProvider:
     def _location(self, location: str) -> tuple[LocationMaps, OSMMap]:
         if location not in self._maps:
             lm = self.adapter.location_maps(location)
-            osm = read_osm(lm.osm_path, resolve_origin(lm.origin, lm.offset_m), progress=False)
+            osm = read_osm(
+                lm.osm_path,
+                resolve_origin(lm.origin, lm.offset_m),
+                progress=False,
+                feature_classes=self.classes[2:],
+            )
             if not osm.roads and not osm.buildings:
                 raise InputError(f"location '{location}': {lm.osm_path} has no roads or buildings")
             self._maps[location] = (lm, osm)
@@ -105,7 +121,9 @@ class MapProvider:
     def _truth_map(self, location: str) -> OSMMap:
         if location not in self._truth:
             lm, _ = self._location(location)
-            self._truth[location] = read_osm(lm.truth_path, resolve_origin(lm.origin), progress=False)
+            self._truth[location] = read_osm(
+                lm.truth_path, resolve_origin(lm.origin), progress=False, feature_classes=self.classes[2:]
+            )
         return self._truth[location]
 
     def raster(self, location: str, kind: str, mpp: float) -> CityRaster:
@@ -119,7 +137,7 @@ class MapProvider:
         offset = (0.0, 0.0) if kind == "bev_truth" else lm.offset_m
         digest = hashlib.sha1(
             f"{src_path.resolve()}|{stamp.st_size}|{stamp.st_mtime_ns}|{lm.origin}|{offset}|{kind}|{mpp}|{width}|"
-            f"{len(lm.hd_drivable)}|v{CACHE_VERSION}".encode()
+            f"{len(lm.hd_drivable)}|{','.join(self.classes) if kind != 'bev_hd' else ''}|v{CACHE_VERSION}".encode()
         ).hexdigest()[:12]
         path = self.cache_dir / f"{location}-{kind}-{mpp:g}-{digest}.npz"
         raster = None
@@ -137,9 +155,9 @@ class MapProvider:
                     )
                 source, classes = polygons_as_map(lm.hd_drivable, osm), ("building",)
             elif kind == "bev_truth":
-                source, classes = self._truth_map(location), ("road", "building")
+                source, classes = self._truth_map(location), self.classes
             else:
-                source, classes = osm, ("road", "building")
+                source, classes = osm, self.classes
             raster = CityRaster.build(source, mpp, road_width_m=width, classes=classes)
             try:
                 self.cache_dir.mkdir(parents=True, exist_ok=True)
@@ -195,5 +213,5 @@ class MapProvider:
             bev_kind = "bev_truth" if self.truth_source(location, bev_buildings) else "bev_osm"
             bev = self.raster(location, bev_kind, bev_grid.mpp).tile(*gt, bev_grid)
             if bev_target == "hd_drivable":
-                bev = np.stack([self.raster(location, "bev_hd", bev_grid.mpp).tile(*gt, bev_grid)[0], bev[1]])
+                bev[0] = self.raster(location, "bev_hd", bev_grid.mpp).tile(*gt, bev_grid)[0]
         return SampleTiles(map_input, map_target, bev)

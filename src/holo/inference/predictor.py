@@ -121,5 +121,11 @@ class Predictor:
             seq.floor if floor is None else floor,
         )
         return SequenceFusion(
-            search_volume(self.model), frames, temperature, floor, future, self.spread_floor_m
+            search_volume(self.model),
+            frames,
+            temperature,
+            floor,
+            future,
+            self.spread_floor_m,
+            float(seq.correlation),
         )

@@ -13,6 +13,11 @@ one keyframe's confident mistake, or a candidate outside another keyframe's sear
 pose the others support. With the past keyframes alone (``future=0``) the estimate is available
 online; offline smoothing (``future=F``) also sums the drive's next F keyframes, the same way, so a
 keyframe's estimate waits for them (``push`` / ``flush``).
+
+Neighbouring keyframes see much of the same street, so their evidence is not independent: a sum of n
+log-posteriors is as sharp as n independent keyframes would make it, and its spread too narrow. With
+``correlation`` ρ (equicorrelated evidence) the sum is divided by 1 + ρ (n - 1), the number of
+keyframes it is worth as a fraction of n: the estimate is unchanged, its spread widens with the window.
 """
 
 from __future__ import annotations
@@ -116,6 +121,7 @@ class SequenceFusion:
         floor: float,
         future: int = 0,
         spread_floor_m: tuple[float, float] = (0.0, 0.0),
+        correlation: float = 0.0,
     ) -> None:
         if frames < 0:
             raise InputError(f"sequence.frames must be >= 0, got {frames}")
@@ -125,6 +131,9 @@ class SequenceFusion:
             raise InputError(f"sequence.temperature must be > 0, got {temperature}")
         if not (floor < 0 and math.isfinite(floor)):
             raise InputError(f"sequence.floor must be a finite log-probability < 0, got {floor}")
+        if not 0.0 <= correlation < 1.0:
+            raise InputError(f"sequence.correlation must be in [0, 1), got {correlation}")
+        self.correlation = float(correlation)
         self.volume, self.frames, self.future = volume, frames, future
         self.temperature, self.floor = temperature, floor
         self.spread_floor_m = spread_floor(spread_floor_m)
@@ -198,13 +207,15 @@ class SequenceFusion:
         fused = kf.own.clone()
         flat = fused.view(-1)
         lo, hi = max(0, j - self.frames), min(len(self.window), j + self.future + 1)
+        read = 0
         for i in range(lo, hi):
             other = self.window[i].past
             if i == j or other is None:
                 continue
             cells = self.source_cells(kf.past.prior, kf.past.odometry, other).view(-1, 3)
             flat.index_add_(0, kf.inside, self._read(cells.to(flat.device)[kf.inside], other.log_post))
-        return kf.key, fused
+            read += 1
+        return kf.key, fused / (1.0 + self.correlation * read)
 
     def push(
         self,

@@ -12,20 +12,22 @@ from holo.inference.poses import confidence_from_iterates, world_poses
 from holo.metrics.localization import CHANGE_BANDS_PCT, LocalizationMetrics, floor_for_coverage, stratified
 from holo.metrics.segmentation import ALONG_HEADING_SHIFT_M, IoUAccumulator, RangeIoU, along_heading_change
 
-#: Channels of the BEV and map segmentation targets and logits.
+#: Channels of the BEV and map segmentation targets and logits of the paper's map.
 BEV_CLASSES = ("road", "building")
 
 
 class EvalAccumulator:
     """Per-iteration localization metrics and segmentation IoU over an evaluation."""
 
-    def __init__(self, bev_mpp: float | None = None) -> None:
+    def __init__(self, bev_mpp: float | None = None, classes: tuple[str, ...] = BEV_CLASSES) -> None:
         """``bev_mpp`` (the BEV grid's metres per pixel) adds the BEV IoU in bands of range and the final
-        estimate split by how much each true BEV changes along the heading (``along_heading_change``)."""
+        estimate split by how much each true BEV changes along the heading (``along_heading_change``).
+        ``classes``: the targets' channels (``map.classes``)."""
+        self.classes = tuple(classes)
         self.per_iteration: list[LocalizationMetrics] = []
-        self.bev_iou = IoUAccumulator(BEV_CLASSES)
-        self.bev_iou_by_range = RangeIoU(BEV_CLASSES, bev_mpp) if bev_mpp else None
-        self.map_iou = IoUAccumulator(BEV_CLASSES)
+        self.bev_iou = IoUAccumulator(self.classes)
+        self.bev_iou_by_range = RangeIoU(self.classes, bev_mpp) if bev_mpp else None
+        self.map_iou = IoUAccumulator(self.classes)
         self.confidence: list[np.ndarray] = []
         self.prior = LocalizationMetrics()  # the priors themselves: what localization has to beat
         self.coarse = LocalizationMetrics()  # coarse-to-fine: the exhaustive stage alone
@@ -92,7 +94,7 @@ class EvalAccumulator:
         """Samples and counts of all processes (torch.distributed), or this one alone."""
         if not (torch.distributed.is_available() and torch.distributed.is_initialized()):
             return self
-        m = EvalAccumulator(self.bev_iou_by_range.mpp if self.bev_iou_by_range else None)
+        m = EvalAccumulator(self.bev_iou_by_range.mpp if self.bev_iou_by_range else None, self.classes)
         m.per_iteration = [acc.sync() for acc in self.per_iteration]
         m.prior = self.prior.sync()
         m.coarse = self.coarse.sync()

@@ -136,7 +136,8 @@ class BEVEncoder(nn.Module):
 
 
 class BEVPerception(nn.Module):
-    """Images (or, in oracle mode, the ground-truth BEV masks) -> Phi_bev [B, C, H, W] and 2-class logits.
+    """Images (or, in oracle mode, the ground-truth BEV masks) -> Phi_bev [B, C, H, W] and one logit per
+    map class.
 
     ``mode="camera"`` runs backbone -> lift/splat -> BEV encoder; ``mode="oracle"`` feeds the batch's
     ``bev_target`` straight into the BEV encoder, an upper bound that also trains fast on a CPU.
@@ -156,12 +157,12 @@ class BEVPerception(nn.Module):
         depth: tuple[float, float, float] = tuple(LiftSection().depth),
         z_range: tuple[float, float] = tuple(LiftSection().z_range),
         encoder_width: int = BevEncoderSection.width,
-        n_classes: int = ModelSection.n_classes,
+        n_classes: int = 2,  # the paper's map: roads, buildings
     ) -> None:
         super().__init__()
         if mode not in ("camera", "oracle"):
             raise ValueError(f"model.bev_input must be 'camera' or 'oracle', got {mode!r}")
-        self.mode, self.image_size = mode, tuple(image_size)
+        self.mode, self.image_size, self.n_classes = mode, tuple(image_size), int(n_classes)
         if mode == "camera":
             self.backbone = ImageBackbone(backbone, backbone_channels, backbone_weights, backbone_stride)
             self.lift = LiftSplat(
@@ -202,7 +203,7 @@ def check_inputs(
 ) -> None:
     """Refuse a batch whose map tile or BEV input (the camera keys, or the oracle's masks) does not fit
     the model (``holo.data.batch``: the contract)."""
-    sizes = {"Hm": map_grid.height, "Wm": map_grid.width}
+    sizes = {"Hm": map_grid.height, "Wm": map_grid.width, "C": bev.n_classes}
     if bev.mode == "oracle":
         check_batch(batch, ("map", "bev_target"), **sizes, Hb=bev_grid.height, Wb=bev_grid.width)
     else:

@@ -12,7 +12,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from holo.config.schema import MapEncoderSection, ModelSection
+from holo.config.schema import MapEncoderSection
 from holo.models.backbones import conv_bn_relu, load_state_dict_file
 
 #: torchvision's VGG16 ("configuration D"): channels per conv, "M" = 2x2 max pool.
@@ -46,7 +46,7 @@ class MapEncoder(nn.Module):
     def __init__(
         self,
         feature_dim: int,
-        n_classes: int = ModelSection.n_classes,
+        n_classes: int = 2,  # the paper's map: roads, buildings
         embed_dim: int = MapEncoderSection.embed_dim,
         vgg_blocks: int = MapEncoderSection.vgg_blocks,
         decoder_dim: int = MapEncoderSection.decoder_dim,

@@ -12,7 +12,8 @@ with p the BEV probability, fp the BEV footprint (both rotated to the candidate 
 probability that BEV class c is present given the map around tile pixel u, and π_c its marginal. A and
 B vanish outside the tile, so pixels there contribute 0. q_c depends on the distance of u to the map's
 class-c pixels, in bands (roads: the OSM centre lines, whose drivable area reaches metres beyond them;
-buildings: inside or near a footprint). The best candidate is refined to sub-pixel and sub-step by
+buildings: inside or near a footprint). The classes are the map's (``map.classes``): roads and
+buildings, then any feature classes, each with its own class model. The best candidate is refined to sub-pixel and sub-step by
 parabolas through its neighbours. Outputs follow docs/model.md (one iteration); see docs/model.md,
 "Template matcher", for the config keys.
 """
@@ -29,6 +30,7 @@ import torch.nn.functional as F
 from omegaconf import DictConfig, OmegaConf
 from torch import nn
 
+from holo.config import map_classes
 from holo.config.schema import SearchSection, TemplateSection
 from holo.data.batch import check_batch
 from holo.errors import InputError
@@ -69,6 +71,7 @@ class TemplateMatcher(PoseVolume, LocalizationModel):
         noise_deg: float,
         road: ClassModel | tuple[ClassModel, ...] = DEFAULT_ROAD,
         building: ClassModel | tuple[ClassModel, ...] = DEFAULT_BUILDING,
+        features: dict[str, ClassModel | tuple[ClassModel, ...]] | None = None,
         rings_m: tuple[float, ...] = (),
         yaw_step_deg: float = SearchSection.yaw_step_deg,
         yaw_margin_deg: float = SearchSection.yaw_margin_deg,
@@ -95,8 +98,11 @@ class TemplateMatcher(PoseVolume, LocalizationModel):
             raise InputError(f"model.template: {exc}") from exc
         self._check_rings(rings_m)
         n_rings = len(rings_m) + 1
+        features = dict(features or {})
+        #: The map's classes in channel order: road, building, then the feature classes.
+        self.class_names = ("road", "building", *features)
         per_ring = []
-        for name, cm in (("road", road), ("building", building)):
+        for name, cm in (("road", road), ("building", building), *features.items()):
             models = (cm,) * n_rings if isinstance(cm, ClassModel) else tuple(cm)
             if len(models) != n_rings:
                 raise InputError(
@@ -105,7 +111,7 @@ class TemplateMatcher(PoseVolume, LocalizationModel):
             if len({m.bands_m for m in models}) != 1:
                 raise InputError(f"model.template.{name}: every range ring needs the same bands_m")
             per_ring.append(models)
-        #: Class models (road, building) per range ring: a camera BEV blurs with the distance from the ego.
+        #: Class models (one per map class) per range ring: a camera BEV blurs with the distance from the ego.
         self.ring_models = tuple(zip(*per_ring, strict=True))
         self.classes = self.ring_models[0]  # the bands; the nearest ring's probabilities for map_logits
         self.rings_m = tuple(float(r) for r in rings_m)
@@ -144,8 +150,12 @@ class TemplateMatcher(PoseVolume, LocalizationModel):
         seen = r < (math.inf if self.visible_m is None else self.visible_m)
         return torch.stack([((r >= lo) & (r < hi) & seen).float() for lo, hi in itertools.pairwise(bounds)])
 
+    @property
+    def n_classes(self) -> int:
+        return len(self.class_names)
+
     def band_levels(self, map_input: torch.Tensor) -> torch.Tensor:
-        """[B, 2, Hm, Wm] map input -> [B, 2, Hm, Wm] long: per class, the index of the pixel's band."""
+        """[B, C, Hm, Wm] map input -> [B, C, Hm, Wm] long: per class, the index of the pixel's band."""
         out = []
         for ch, cm in enumerate(self.classes):
             m = (map_input[:, ch : ch + 1].float() > 0.5).float()
@@ -157,7 +167,7 @@ class TemplateMatcher(PoseVolume, LocalizationModel):
         return torch.cat(out, 1)
 
     def map_probabilities(self, map_input: torch.Tensor) -> torch.Tensor:
-        """[B, 2, Hm, Wm] map input -> q [B, R, 2, Hm, Wm]: P(BEV class | map) per tile pixel, for the
+        """[B, C, Hm, Wm] map input -> q [B, R, C, Hm, Wm]: P(BEV class | map) per tile pixel, for the
         BEV pixels of each range ring."""
         level = self.band_levels(map_input)
         return torch.stack(
@@ -172,8 +182,8 @@ class TemplateMatcher(PoseVolume, LocalizationModel):
         )
 
     def _prefilter(self, bev_prob: torch.Tensor, footprint: torch.Tensor | None = None) -> torch.Tensor:
-        """[B, 2, Hb, Wb] -> [B, 3R, Hb, Wb]: per range ring, the probabilities and the footprint inside
-        it, box-filtered to the map resolution. ``footprint`` [B, Hb, Wb] (1: seen) defaults to all seen."""
+        """[B, C, Hb, Wb] -> [B, (C+1)R, Hb, Wb]: per range ring, the probabilities and the footprint
+        inside it, box-filtered to the map resolution. ``footprint`` [B, Hb, Wb] (1: seen) defaults to all seen."""
         # Zero padding: the footprint's edge gets the same blur as the probabilities.
         rings = self.rings.to(bev_prob.device)[None, :, None]  # [1, R, 1, Hb, Wb]
         p = bev_prob.float()
@@ -186,7 +196,7 @@ class TemplateMatcher(PoseVolume, LocalizationModel):
         return self.prefilter(src.flatten(1, 2))
 
     def bev_probabilities(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
-        """(probabilities [B, 2, Hb, Wb], logits) of the BEV being matched."""
+        """(probabilities [B, C, Hb, Wb], logits) of the BEV being matched."""
         if self.bev is None:
             p = batch["bev_target"].float()
             pc = p.clamp(EPS, 1 - EPS)
@@ -199,7 +209,7 @@ class TemplateMatcher(PoseVolume, LocalizationModel):
         if self.bev is None:
             g, b = self.map_grid, self.bev_grid
             keys = ("map", "bev_target", "sensor2ego_trans") if self.occlusion else ("map", "bev_target")
-            check_batch(batch, keys, Hm=g.height, Wm=g.width, Hb=b.height, Wb=b.width)
+            check_batch(batch, keys, Hm=g.height, Wm=g.width, Hb=b.height, Wb=b.width, C=self.n_classes)
         else:
             check_inputs(batch, self.bev, self.bev_grid, self.map_grid)
 
@@ -211,7 +221,7 @@ class TemplateMatcher(PoseVolume, LocalizationModel):
         footprint: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """LLR of every candidate: [B, n_yaw, 2r+1, 2r+1] (rows: shift in v, columns: in u); -inf outside
-        the support (``prior_yaw`` [B] orients a box). ``q`` [B, R, 2, Hm, Wm] from ``map_probabilities``;
+        the support (``prior_yaw`` [B] orients a box). ``q`` [B, R, C, Hm, Wm] from ``map_probabilities``;
         ``footprint`` [B, Hb, Wb] the BEV pixels seen (None: all)."""
         pi = torch.tensor(
             [[cm.marginal for cm in models] for models in self.ring_models], dtype=q.dtype, device=q.device
@@ -219,7 +229,7 @@ class TemplateMatcher(PoseVolume, LocalizationModel):
         qc = q.clamp(EPS, 1 - EPS)
         a = torch.log(qc) - torch.log1p(-qc) - (torch.log(pi) - torch.log1p(-pi))
         b = (torch.log1p(-qc) - torch.log1p(-pi)).sum(2, keepdim=True)
-        # Per ring, BEV channels p_road, p_building, footprint against A_road, A_building, Σ B: the
+        # Per ring, BEV channels p_1..p_C, footprint against A_1..A_C, Σ B: the
         # footprint multiplies p in the resampling (zero padding), so one grid_sample gives p * fp and fp.
         return self.mask(
             self.correlate(self._prefilter(bev_prob, footprint), torch.cat([a, b], 2).flatten(1, 2)),
@@ -239,7 +249,7 @@ class TemplateMatcher(PoseVolume, LocalizationModel):
         if not temperature > 0:
             raise InputError(f"loss.search_temperature must be > 0, got {temperature}")
         with torch.autocast(device_type=map_input.device.type, enabled=False):
-            q = self.map_probabilities(map_input[:, :2])
+            q = self.map_probabilities(map_input)
             llr = self.scores(bev_prob.float(), q, prior_yaw) / temperature
             return volume_nll(torch.log_softmax(llr.flatten(1), 1).view_as(llr), self, pose_gt_tile)
 
@@ -251,7 +261,7 @@ class TemplateMatcher(PoseVolume, LocalizationModel):
         prior_yaw: torch.Tensor | None = None,
         footprint: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """BEV probabilities [B, 2, Hb, Wb], map input [B, 2, Hm, Wm], the prior's world yaw [B] (None:
+        """BEV probabilities [B, C, Hb, Wb], map input [B, C, Hm, Wm], the prior's world yaw [B] (None:
         the disk support) and the BEV pixels seen [B, Hb, Wb] (None: all) -> (relative pose [B, 3],
         LLR [B], margin [B]); see ``refine``. Non-differentiable; also the coarse stage of HOLO
         (``model.coarse``)."""
@@ -268,12 +278,12 @@ class TemplateMatcher(PoseVolume, LocalizationModel):
         """The LLR of every candidate that ``search`` picks from: [B, n_yaw, 2r+1, 2r+1], -inf outside
         the support (the pose volume that ``holo.inference.sequence`` fuses over keyframes)."""
         with torch.autocast(device_type=map_input.device.type, enabled=False):
-            q = self.map_probabilities(map_input[:, :2])
+            q = self.map_probabilities(map_input)
             return self.scores(bev_prob.float(), q, prior_yaw, footprint)
 
     def map_logits(self, map_input: torch.Tensor) -> torch.Tensor:
-        """[B, 2, Hm, Wm] logits of the search's belief P(class | map) (nearest ring), for the map IoU."""
-        q = self.map_probabilities(map_input[:, :2])[:, 0].clamp(EPS, 1 - EPS)
+        """[B, C, Hm, Wm] logits of the search's belief P(class | map) (nearest ring), for the map IoU."""
+        q = self.map_probabilities(map_input)[:, 0].clamp(EPS, 1 - EPS)
         return torch.log(q) - torch.log1p(-q)
 
     def estimate(self, pose: torch.Tensor, score: torch.Tensor) -> dict[str, list[torch.Tensor]]:
@@ -353,6 +363,7 @@ def build_template(
     ``bev``'s logits, or without ``bev`` the BEV probabilities it is given (the oracle's masks, or HOLO's
     coarse stage, whose caller supplies them to ``search``)."""
     t = OmegaConf.select(cfg, section)
+    names = map_classes(cfg)[2:]
     return TemplateMatcher(
         bev_grid,
         map_grid,
@@ -360,6 +371,7 @@ def build_template(
         cfg.data.noise_deg,
         road=class_model_from_config(t.road),
         building=class_model_from_config(t.building),
+        features={name: class_model_from_config(t[name]) for name in names},
         rings_m=tuple(t.rings_m),
         yaw_step_deg=t.yaw_step_deg,
         yaw_margin_deg=t.yaw_margin_deg,

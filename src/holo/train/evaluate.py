@@ -11,6 +11,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from torch.utils.data import DataLoader
 
+from holo.config import map_classes
 from holo.data.datamodule import build_dataset
 from holo.data.dataset import collate
 from holo.data.odometry import simulated_odometry
@@ -154,7 +155,7 @@ def evaluate(
         num_workers=num_workers,
         collate_fn=collate,
     )
-    acc = EvalAccumulator(float(cfg.grid.bev.mpp))
+    acc = EvalAccumulator(float(cfg.grid.bev.mpp), map_classes(cfg))
     fuse = int(cfg.sequence.frames) > 0 or int(cfg.sequence.future) > 0
     predictor = Predictor(module.model, cfg)
     sequence = Sequence(cfg, predictor, ds.frames) if fuse else None

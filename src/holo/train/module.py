@@ -9,7 +9,7 @@ import lightning as L
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from holo.config import from_container
+from holo.config import from_container, map_classes
 from holo.errors import HoloError, InputError
 from holo.inference import build_from_config
 from holo.metrics.evaluation import EvalAccumulator
@@ -68,7 +68,7 @@ class HoloModule(L.LightningModule):
         for sub in self.frozen:
             # Lightning does not call train() when fitting starts, so eval mode is set here as well.
             sub.requires_grad_(False).eval()
-        self.val_acc = EvalAccumulator()
+        self.val_acc = EvalAccumulator(classes=map_classes(self.cfg))
         self.skipped: list[str] = []
 
     def train(self, mode: bool = True) -> HoloModule:
@@ -140,7 +140,7 @@ class HoloModule(L.LightningModule):
         if not self.val_acc.per_iteration:
             return
         rep = self.val_acc.merged().report()
-        self.val_acc = EvalAccumulator()
+        self.val_acc = EvalAccumulator(classes=map_classes(self.cfg))
         flat = {f"val/R@{k}m": v for k, v in rep["position_recall"].items()}
         flat |= {f"val/R@{k}deg": v for k, v in rep["orientation_recall"].items()}
         flat |= {"val/ape_m": rep["ape_m"], "val/aoe_deg": rep["aoe_deg"]}

@@ -122,12 +122,7 @@ class EvalAccumulator:
         if self.coarse.compute().get("n"):
             final["coarse"] = self.coarse.compute()
         final["confidence_vs_error"] = self._confidence_correlation()
-        final["iou"] = {
-            "bev_road": bev["road"],
-            "bev_building": bev["building"],
-            "map_road": mp["road"],
-            "map_building": mp["building"],
-        }
+        final["iou"] = {f"bev_{c}": bev[c] for c in self.classes} | {f"map_{c}": mp[c] for c in self.classes}
         if self.bev_iou_by_range is not None:
             final["bev_iou_by_range_m"] = self.bev_iou_by_range.compute()
         if per_it and self.position_std:

@@ -288,10 +288,13 @@ def report_text(report: dict, name: str | None = None) -> str:
             "confidence vs position error: undefined (one iteration and no search, or under 3 samples)"
         )
     iou = report["iou"]
-    lines += [
-        f"IoU: BEV road {iou['bev_road']:.2f}, BEV building {iou['bev_building']:.2f}, "
-        f"map road {iou['map_road']:.2f}, map building {iou['map_building']:.2f}"
-    ]
+    classes = [k[4:] for k in iou if k.startswith("bev_")]
+    lines.append(
+        "IoU: "
+        + ", ".join(f"BEV {c} {iou[f'bev_{c}']:.2f}" for c in classes)
+        + ", "
+        + ", ".join(f"map {c} {iou[f'map_{c}']:.2f}" for c in classes)
+    )
     if "bev_iou_by_range_m" in report:
         bands = ", ".join(
             f"{band} m {v['road']:.1f} / {v['building']:.1f}"

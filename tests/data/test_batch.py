@@ -33,6 +33,7 @@ def test_check_batch_binds_sizes_and_names_the_key_that_disagrees():
         "W": 176,
         "Hm": 128,
         "Wm": 128,
+        "C": 2,
     }
     with pytest.raises(
         InputError, match=r"batch\['images'\] must be \[B, N, 3, 128, 352\], got \[2, 6, 3, 64, 176\]"
@@ -50,7 +51,7 @@ def test_check_batch_binds_sizes_and_names_the_key_that_disagrees():
         check_batch(bad, INPUT_KEYS)
     with pytest.raises(InputError, match=r"batch\['bev_target'\] is missing"):
         check_batch(_batch(), ("map", "bev_target"))
-    with pytest.raises(InputError, match=r"batch\['map'\] must be \[B, 2, Hm, Wm\], got \[2, 128, 128\]"):
+    with pytest.raises(InputError, match=r"batch\['map'\] must be \[B, C, Hm, Wm\], got \[2, 128, 128\]"):
         check_batch({"map": torch.zeros(2, 128, 128)}, ("map",))
 
 

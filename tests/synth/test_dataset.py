@@ -154,10 +154,15 @@ def _check_points(nusc, root, cfg, pts, wanted, walls, rng, tol=0.05):
 
 @pytest.fixture(scope="module")
 def wall_mesh(clear_dataset):
+    """What stands between a camera and the ground: walls and the map features' props."""
     _, src, _ = clear_dataset
-    walls = src.world.walls
+    walls, props = src.world.walls, src.world.props
     return trimesh.ray.ray_pyembree.RayMeshIntersector(
-        trimesh.Trimesh(walls.vertices, walls.faces, process=False)
+        trimesh.Trimesh(
+            np.concatenate([walls.vertices, props.vertices]),
+            np.concatenate([walls.faces, props.faces + len(walls.vertices)]),
+            process=False,
+        )
     )
 
 
@@ -171,9 +176,8 @@ def test_drivable_points_project_onto_road_pixels(clear_dataset, wall_mesh):
     xy = rng.uniform(*np.reshape(inner.bounds, (2, 2)), size=(40000, 2))
     xy = xy[shapely.contains_xy(inner, xy[:, 0], xy[:, 1])]
     pts = np.c_[xy, np.zeros(len(xy))]
-    hits, total = _check_points(
-        nusc, root, cfg, pts, [CLASSES["road"], CLASSES["lane_marking"]], wall_mesh, rng
-    )
+    paint = [CLASSES["road"], CLASSES["lane_marking"], CLASSES["crossing"]]
+    hits, total = _check_points(nusc, root, cfg, pts, paint, wall_mesh, rng)
     assert total > 500
     assert hits / total >= 0.95, (hits, total)
 

@@ -13,7 +13,7 @@ from holo.geometry import LocalENU
 from holo.osm.classes import FEATURE_CLASSES
 from holo.osm.types import Building, MapFeature, Road
 from holo.synth.sdmap import TRUE_WORLD, ErrorModel, write_sdmap
-from holo.synth.world import CLASSES, build_world
+from holo.synth.world import CLASSES, WorldConfig, build_world
 
 
 def _roads() -> list[Road]:
@@ -215,3 +215,58 @@ def test_a_world_from_osm_keeps_its_features(tmp_path):
     shift = trees[1].mean(0) - trees[0].mean(0)
     d = np.linalg.norm(trees[0][:, None] + shift - trees[1][None], axis=-1)
     assert d.min(1).max() < 0.05
+
+
+def _pixel(cam, pose: np.ndarray, xyz) -> tuple[int, int]:
+    """(row, column) where the world point ``xyz`` projects in ``cam`` of an ego at ``pose``."""
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    yaw = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    ego = yaw.T @ (np.asarray(xyz, float) - [pose[0], pose[1], 0.0])
+    uvw = cam.intrinsic @ (cam.rotation_matrix.T @ (ego - cam.translation))
+    assert uvw[2] > 0
+    return round(uvw[1] / uvw[2]), round(uvw[0] / uvw[2])
+
+
+def test_trees_and_poles_are_rendered_with_their_class():
+    from holo.synth.lighting import sample_lighting
+    from holo.synth.render import Renderer, ground_raster
+    from holo.synth.rig import nuscenes_rig
+
+    roads = [Road(1, "residential", np.array([[0.0, 0.0], [200.0, 0.0]]))]
+    feats = [
+        MapFeature(1, "tree", shapely.Point(40.0, 6.0), {"natural": "tree"}),
+        MapFeature(2, "pole", shapely.Point(30.0, -5.0), {"highway": "street_lamp"}),
+        MapFeature(3, "crossing", shapely.Point(24.0, 0.0), {"highway": "crossing"}),
+        MapFeature(4, "green", shapely.box(20.0, 10.0, 60.0, 30.0), {"leisure": "park"}),
+    ]
+    cfg = WorldConfig(parked_car_fraction=0.0)
+    worlds = [build_world(roads, [], seed=0, cfg=cfg, features=f) for f in (feats, [])]
+    cams = nuscenes_rig(320, 180)
+    front = cams[0]
+    pose = np.array([10.0, -1.6, 0.0])
+    light = sample_lighting(np.random.default_rng(0), "day")
+    frames = []
+    for w in worlds:
+        r = Renderer(w, cams, w.parked_cars, seed=0)
+        g = ground_raster(w, (-50.0, -100.0, 250.0, 100.0), 0.1)
+        frames.append(r.render(pose, np.zeros((0, 3)), np.zeros(0), light, g, np.random.default_rng(0)))
+    with_f, without = frames
+    sem = with_f.semantic[0]
+    props = worlds[0].props
+    top = props.vertices[props.faces[props.face_class == CLASSES["tree"]]][..., 2].max()
+    # The crown, the trunk at 1 m, the lamp post at 3 m, a stripe of the crossing, the park's grass.
+    for xyz, cls in (
+        ((40.0, 6.0, top - 1.0), "tree"),
+        ((40.0, 6.0, 1.0), "tree"),
+        ((30.0, -5.0, 3.0), "pole"),
+        ((24.0, 0.3, 0.0), "crossing"),
+        ((45.0, 20.0, 0.0), "grass"),
+    ):
+        v, u = _pixel(front, pose, xyz)
+        patch = sem[v - 1 : v + 2, u - 1 : u + 2]
+        assert (patch == CLASSES[cls]).any(), (cls, patch)
+    base = without.semantic[0]
+    for cls in ("tree", "pole", "crossing", "grass"):
+        assert (sem == CLASSES[cls]).sum() > 3 and not (base == CLASSES[cls]).any(), cls
+    changed = np.abs(with_f.rgb[0].astype(int) - without.rgb[0].astype(int)).sum(-1) > 30
+    assert changed[sem == CLASSES["tree"]].mean() > 0.8

@@ -1,8 +1,9 @@
 """Ray-cast rendering of the six cameras with Intel Embree (embreex): RGB images and semantic sidecars.
 
-Walls and cars are triangle meshes in Embree scenes; the flat ground z = 0 is intersected analytically
-and classified through a top-down raster of the true surfaces (road, marking, sidewalk, terrain). Every
-step is vectorised over all rays of all cameras at once.
+Walls, cars and what map features stand on the ground (trees, poles, barriers) are triangle meshes in
+Embree scenes; the flat ground z = 0 is intersected analytically and classified through a top-down
+raster of the true surfaces (road, marking, sidewalk, terrain, and the features' grass, parking lots
+and bays, footways and zebra crossings). Every step is vectorised over all rays of all cameras at once.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import trimesh
 from embreex import rtcore_scene
 from embreex.mesh_construction import TriangleMesh
 
+from holo.synth.features import GROUND_FEATURES
 from holo.synth.lighting import Lighting
 from holo.synth.rig import Camera
 from holo.synth.world import CAR_BOXES, CLASSES, World
@@ -29,7 +31,14 @@ _GROUND_ALBEDO = {  # linear RGB per ground class
     CLASSES["lane_marking"]: (0.65, 0.65, 0.62),
     CLASSES["sidewalk"]: (0.28, 0.27, 0.25),
     CLASSES["terrain"]: (0.1, 0.16, 0.05),
+    CLASSES["grass"]: (0.07, 0.22, 0.04),
+    CLASSES["parking"]: (0.12, 0.12, 0.125),
+    CLASSES["crossing"]: (0.7, 0.7, 0.67),
 }
+#: Ground classes that stay matt in the rain.
+_MATT = (CLASSES["terrain"], CLASSES["grass"])
+#: Emission of a street lamp's head after dark (linear RGB).
+_LAMP_GLOW = (1.6, 1.3, 0.8)
 _FACADES = np.array(
     [
         [0.5, 0.45, 0.38],
@@ -109,16 +118,18 @@ def fill_geometry(
 
 
 def ground_raster(world: World, bbox: tuple[float, float, float, float], mpp: float = 0.1) -> GroundRaster:
-    """Rasterise the true ground classes over ``bbox`` (xmin, ymin, xmax, ymax)."""
+    """Rasterise the true ground classes over ``bbox`` (xmin, ymin, xmax, ymax): terrain, the features'
+    grass, parking lots, bay lines and footways, then sidewalks, roads, lane markings and crossings."""
     x0, y0, x1, y1 = bbox
     w, h = int(np.ceil((x1 - x0) / mpp)), int(np.ceil((y1 - y0) / mpp))
     img = np.full((h, w), CLASSES["terrain"], np.uint8)
-    for geom, cls in (
-        (world.sidewalk, "sidewalk"),
-        (world.drivable, "road"),
-        (world.markings, "lane_marking"),
-    ):
-        fill_geometry(img, shapely.clip_by_rect(geom, x0, y0, x1, y1), CLASSES[cls], x0, y1, mpp)
+    feats = world.ground_features
+    layers = [(feats.get(k), GROUND_FEATURES[k]) for k in ("grass", "parking", "parking_bays", "footway")]
+    layers += [(world.sidewalk, "sidewalk"), (world.drivable, "road"), (world.markings, "lane_marking")]
+    layers += [(feats.get("crossing"), GROUND_FEATURES["crossing"])]
+    for geom, cls in layers:
+        if geom is not None and not geom.is_empty:
+            fill_geometry(img, shapely.clip_by_rect(geom, x0, y0, x1, y1), CLASSES[cls], x0, y1, mpp)
     return GroundRaster(img, x0, y1, mpp)
 
 
@@ -212,16 +223,23 @@ class Renderer:
     def __init__(self, world: World, cameras: list[Camera], parked_cars: np.ndarray, seed: int) -> None:
         rng = np.random.default_rng(seed)
         self.world, self.cameras = world, cameras
-        walls = world.walls
+        walls, props = world.walls, world.props
         cv, cf, cp = (
             car_mesh(parked_cars) if len(parked_cars) else (np.zeros((0, 3)), np.zeros((0, 3), int), [])
         )
+        # Face ids: walls, then parked cars, then the features' props, then (per frame) the traffic.
         self.n_wall_faces = len(walls.faces)
+        self.n_car_end = self.n_wall_faces + len(cf)
         self.static_mesh = (
-            np.concatenate([walls.vertices, cv]).astype(np.float32),
-            np.concatenate([walls.faces, cf + len(walls.vertices)]).astype(np.int32),
+            np.concatenate([walls.vertices, cv, props.vertices]).astype(np.float32),
+            np.concatenate(
+                [walls.faces, cf + len(walls.vertices), props.faces + len(walls.vertices) + len(cv)]
+            ).astype(np.int32),
         )
         self.n_static_faces = len(self.static_mesh[1])
+        self.prop_class = props.face_class
+        self.prop_albedo = props.face_albedo
+        self.prop_glow = props.face_glow
         self.static = _Scene([self.static_mesh])
         nb = max(len(world.buildings), 1)
         self.facade = _FACADES[rng.integers(len(_FACADES), size=nb)] * rng.uniform(0.8, 1.2, (nb, 1))
@@ -357,7 +375,7 @@ class Renderer:
             self.noise_coarse, gx, gy, 0.5
         )
         albedo[g] = lut[gc] * grain[:, None]
-        spec[g] = f32(light.wet) * np.where(gc == CLASSES["terrain"], f32(0.1), f32(1.0))
+        spec[g] = f32(light.wet) * np.where(np.isin(gc, _MATT), f32(0.1), f32(1.0))
 
         # Walls: facade colour per building, a window grid in facade coordinates (along-wall u, height z).
         ws = np.flatnonzero((kind == 2) & (f_m < self.n_wall_faces))
@@ -378,11 +396,23 @@ class Renderer:
             lit = win & (((cell + self.window_seed[b]) * 2654435761) % 1000 < light.lit_windows * 1000)
             emissive[ws[lit]] = (0.9, 0.7, 0.4)
 
-        # Cars: paint on the body, dark glass on the cabin.
+        # Props of the map features: per-face class and albedo, a little world-anchored grain; lamp
+        # heads glow after dark.
         mesh = kind == 2
+        pm = np.flatnonzero(mesh & (f_m >= self.n_car_end) & (f_m < self.n_static_faces))
+        if len(pm):
+            fp = f_m[pm] - self.n_car_end
+            sem[pm] = self.prop_class[fp]
+            q = p[pm]
+            grain = 0.8 + 0.4 * self._tex(self.noise_fine, q[:, 0] + q[:, 1], q[:, 2], 0.04)
+            albedo[pm] = self.prop_albedo[fp] * grain[:, None]
+            if light.lit_windows > 0:
+                emissive[pm[self.prop_glow[fp]]] = _LAMP_GLOW
+
+        # Cars: paint on the body, dark glass on the cabin.
         for mask, part, paint, base, first_id in (
             (
-                mesh & (f_m >= self.n_wall_faces) & (f_m < self.n_static_faces),
+                mesh & (f_m >= self.n_wall_faces) & (f_m < self.n_car_end),
                 self.parked_part,
                 self.parked_paint,
                 self.n_wall_faces,

@@ -61,6 +61,7 @@ def _square(cx: float, cy: float, half: float) -> list[tuple[float, float]]:
 def features_file(tmp_path_factory):
     x = _Xml()
     x.way([(-60.0, -35.0), (60.0, -35.0)], highway="residential")
+    x.way([(-60.0, 45.0), (60.0, 45.0)], highway="residential")  # the map's extent holds every feature
     x.node(10.0, 0.0, natural="tree")
     x.node(-10.0, 5.0, highway="street_lamp")
     x.node(0.0, -10.0, highway="crossing")
@@ -87,7 +88,8 @@ def test_each_feature_class_is_read_with_its_geometry_at_its_place(features_file
     assert got["barrier"].hausdorff_distance(shapely.LineString([(-20, -20), (20, -20)])) < 0.02
     assert abs(got["parking"].area - 100.0) < 0.2
     assert abs(got["green"].area - (144.0 - 16.0)) < 0.2  # the hole kept
-    assert len(m.roads) == 1 and not m.buildings
+    assert len(m.roads) == 2 and not m.buildings
+    assert m.bounds == pytest.approx((-60.0, -35.0, 60.0, 45.0), abs=0.02)
 
 
 def test_feature_classes_are_chosen_by_name_and_unknown_names_refused(features_file):

@@ -300,11 +300,11 @@ class CityRaster:
         stored = mpp / oversample
         pad = margin_m + (road_width_m or mpp) / 2.0 + mpp
         xmin, ymin, xmax, ymax = index.bounds
-        # Pixel edges on multiples of the resolution: a tile does not depend on what else the map holds
-        # (its extent), e.g. on whether the feature classes were read.
-        x0, y_top = math.floor((xmin - pad) / stored) * stored, math.ceil((ymax + pad) / stored) * stored
-        width = math.ceil((xmax + pad - x0) / stored - 1e-9)
-        height = math.ceil((y_top - (ymin - pad)) / stored - 1e-9)
+        width, height = (
+            math.ceil((xmax - xmin + 2 * pad) / stored),
+            math.ceil((ymax - ymin + 2 * pad) / stored),
+        )
+        x0, y_top = xmin - pad, ymax + pad
         if height * width * max(1, len(areas)) > MAX_RASTER_BYTES:
             raise InputError(
                 f"a {width}x{height} px raster of the map at {mpp} m/px would take "

@@ -276,20 +276,24 @@ def read_osm(
         for ring in poly
     ]
     lonlat = np.concatenate(rings) if rings else np.zeros((0, 2))
+    # Bounds and a data-centred frame follow the roads and buildings alone, so that the paper's map
+    # (and every raster built over it) is the same whichever feature classes are read.
+    n_base = sum(len(r) for r in road_lonlat) + sum(len(r) for b in building_rings for p in b for r in p)
+    base = lonlat[:n_base]
     if alignment is None:
-        if len(lonlat) == 0:
+        if len(base) == 0:
             raise InputError(
                 f"{path}: the extract holds no roads or buildings (nothing to centre a local frame on)"
             )
-        lo, hi = lonlat.min(0), lonlat.max(0)
+        lo, hi = base.min(0), base.max(0)
         alignment = Alignment("data-centre", float((lo[1] + hi[1]) / 2), float((lo[0] + hi[0]) / 2))
     else:
         alignment = resolve_origin(alignment)
     xy = alignment.project(lonlat[:, 0], lonlat[:, 1]) if len(lonlat) else np.zeros((0, 2))
     bounds = None
-    if len(xy):
-        bounds = (*map(float, xy.min(0)), *map(float, xy.max(0)))
-        centre = (lonlat.min(0) + lonlat.max(0)) / 2
+    if n_base:
+        bounds = (*map(float, xy[:n_base].min(0)), *map(float, xy[:n_base].max(0)))
+        centre = (base.min(0) + base.max(0)) / 2
         _check_origin_distance(path, alignment, bounds, centre, max_origin_distance_m)
     pieces = iter(np.split(xy, np.cumsum([len(r) for r in rings])[:-1])) if rings else iter(())
 

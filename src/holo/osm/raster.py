@@ -40,7 +40,7 @@ MAX_RASTER_BYTES = 4 * 2**30
 #: Fractional bits of the fixed-point coordinates handed to cv2 (1/16 px).
 SHIFT = 4
 
-CACHE_VERSION = 4  # 4: feature classes; 1 px lines of every line class kept as vectors
+CACHE_VERSION = 5  # 5: feature classes; 1 px lines of every line class kept as vectors
 
 #: Supersampled pixels rasterized at once while building a cache (bounds its memory).
 STRIP_PIXELS = 1 << 25

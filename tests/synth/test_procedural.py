@@ -174,3 +174,23 @@ def test_synth_refuses_a_preset_without_procedural(tmp_path, capsys):
 
     assert main(["synth", "--osm", "x.osm", "--preset", "suburb", "--out", str(tmp_path / "d")]) != 0
     assert "--preset chooses a procedural city" in capsys.readouterr().err
+
+
+def test_a_uniform_subdivision_repeats_one_house_on_every_lot_and_differs_only_in_its_features():
+    _, buildings, features = procedural_city(5, PRESETS["us-uniform"])
+    sizes = {tuple(np.round(np.ptp(np.asarray(b.polygon.exterior.coords), 0), 1)) for b in buildings}
+    assert len(sizes) == 1  # one footprint, at one orientation
+    # Along a block face the houses follow one another every lot width (the block split evenly).
+    xs = np.sort(
+        [
+            b.polygon.centroid.x
+            for b in buildings
+            if abs(b.polygon.centroid.y - buildings[0].polygon.centroid.y) < 1
+        ]
+    )
+    steps = np.round(np.diff(xs), 1)
+    values, counts = np.unique(steps, return_counts=True)
+    lot = values[counts.argmax()]
+    assert 16.0 <= lot <= 18.0 and counts.max() > 0.8 * len(steps)  # the rest: across a street
+    trees = [f for f in features if f.cls == "tree"]
+    assert len(trees) > 100 and len({f.cls for f in features}) >= 5

@@ -5,6 +5,9 @@ for kinds of city that look unlike each other from a car.
   European centre like the synthetic Helsinki the shipped model trained on.
 - ``us-grid``: long straight blocks (about 200 x 90 m), wide streets, two rows of detached one- and
   two-storey houses set back behind front yards; block after block looks alike.
+- ``us-uniform``: a planned subdivision, the us-grid made regular: equal blocks on a straight grid,
+  every lot 18 m wide and built with the same house, no empty lot or park. Roads and buildings repeat
+  every lot; only the street furniture, the trees and the fences differ.
 - ``suburb``: winding streets with many missing links (dead ends), detached houses on wide lots, many
   lots empty.
 - ``industrial``: large blocks of a few big, low halls far apart, four-lane arterials.
@@ -91,6 +94,35 @@ PRESETS: dict[str, ProceduralConfig] = {
             park_blocks=0.06,
             empty_lot_park=0.3,
             empty_lot_parking=0.15,
+        ),
+    ),
+    "us-uniform": ProceduralConfig(
+        blocks=(3, 5),
+        block_size=(200.0, 200.0),
+        block_size_north=(90.0, 90.0),
+        jitter=0.0,
+        drop_fraction=0.0,
+        arterial_every=4,
+        street_width=11.0,
+        lot_size=(18.0, 18.0),
+        lot_rows=2,
+        lot_gap=(3.5, 3.5),
+        house_depth=13.0,
+        setback=8.0,
+        empty_lot_fraction=0.0,
+        levels=(1, 2),
+        street_clearance=2.5,
+        features=FeatureLayout(
+            street_trees=0.75,
+            tree_gap=0.15,
+            yard_trees=0.9,
+            crossings=0.3,
+            fences=0.35,
+            front_barriers=0.15,
+            front_grass=True,
+            park_blocks=0.0,
+            empty_lot_park=0.0,
+            empty_lot_parking=0.0,
         ),
     ),
     "suburb": ProceduralConfig(

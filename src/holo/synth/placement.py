@@ -148,7 +148,7 @@ class _Placer:
         self.built = shapely.union_all([b.polygon for b in buildings]) if buildings else shapely.Polygon()
         # Lines and areas keep 0.5 m off the buildings.
         self.off_built_parts = [b.polygon.buffer(0.5) for b in buildings]
-        self.trees = {
+        self.index = {
             "street": (shapely.STRtree(self.street_parts), self.street_parts),
             "built": (shapely.STRtree(self.off_built_parts), self.off_built_parts),
         }
@@ -162,8 +162,8 @@ class _Placer:
         """``geom`` less the streets (carriageway and sidewalk) and/or the buildings' surroundings; only
         the parts near ``geom`` take part in the overlay, which keeps it fast."""
         for name in what:
-            tree, parts = self.trees[name]
-            near = tree.query(geom)
+            index, parts = self.index[name]
+            near = index.query(geom)
             if len(near):
                 geom = shapely.difference(geom, shapely.union_all([parts[k] for k in near]))
         return geom
@@ -194,6 +194,8 @@ class _Placer:
                 self.add(cls, shapely.set_precision(part, 0.01), dict(tags))
 
     def area(self, cls: str, geom: shapely.Geometry, tags: dict[str, str], min_area: float = 15.0) -> list:
+        """Add the parts of ``geom`` off the streets and buildings as hole-free areas (closed ways) of
+        ``min_area`` or more; returns them."""
         geom = self.minus(geom, "built", "street").buffer(0)
         parts = []
         for part in getattr(geom, "geoms", [geom]):

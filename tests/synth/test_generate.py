@@ -122,6 +122,9 @@ def test_the_disk_estimate_bounds_what_a_run_writes_and_a_full_disk_is_refused_f
     import shutil
     from collections import namedtuple
 
+    from holo.log import setup
+
+    setup()  # as holo's command line does: the estimate is a message on stderr
     out = tmp_path / "ds"
     cfg = _tiny(1)
     generate(out, city.world, city.origin, city.location, cfg, progress=True)

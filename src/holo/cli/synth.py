@@ -92,6 +92,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--drop-buildings", type=fraction, default=0.1, help="fraction of buildings missing")
     p.add_argument(
+        "--drop-features",
+        type=fraction,
+        default=0.1,
+        help="fraction of the mapped features (trees, poles, footways...) missing as well (default: 0.1)",
+    )
+    p.add_argument(
         "--val-fraction",
         type=fraction,
         default=0.25,
@@ -165,6 +171,7 @@ def run(args: argparse.Namespace) -> int:
             jitter_m=args.jitter,
             drop_roads=args.drop_roads,
             drop_buildings=args.drop_buildings,
+            drop_features=args.drop_features,
         ),
         traffic_per_scene=args.traffic,
         conditions=tuple(c.strip() for c in args.conditions.split(",") if c.strip()),

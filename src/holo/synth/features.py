@@ -15,7 +15,7 @@ import numpy as np
 import shapely
 
 from holo.osm.types import MapFeature, Road
-from holo.synth.world import CLASSES, Props, WorldConfig
+from holo.synth.scene import CLASSES, Props, WorldConfig
 
 #: Ground kinds a feature paints, in painting order, with the class each is drawn as. Footways are
 #: paved like the sidewalk; bay lines are paint like lane markings. Roads and sidewalks are drawn over

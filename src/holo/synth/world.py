@@ -21,23 +21,10 @@ from shapely.ops import substring
 
 from holo.errors import InputError
 from holo.osm.types import Building, MapFeature, Road
+from holo.synth.features import feature_world
+from holo.synth.scene import CLASSES, Props, WorldConfig
 
-#: Semantic class ids of the sidecar images and of the ground raster.
-CLASSES: dict[str, int] = {
-    "sky": 0,
-    "road": 1,
-    "lane_marking": 2,
-    "sidewalk": 3,
-    "terrain": 4,
-    "building": 5,
-    "car": 6,
-    "tree": 7,
-    "pole": 8,
-    "barrier": 9,
-    "crossing": 10,
-    "grass": 11,
-    "parking": 12,
-}
+__all__ = ["CLASSES", "Props", "World", "WorldConfig", "build_world"]
 
 #: Default total carriageway width (m) per OSM highway class when neither `width` nor `lanes` is set.
 DEFAULT_ROAD_WIDTH: dict[str, float] = {
@@ -71,29 +58,6 @@ SPEED_LIMIT: dict[str, float] = {
 CAR_BOXES = ((4.5, 1.8, 0.8, 0.3), (2.4, 1.6, 0.55, 1.1))
 
 
-@dataclass(frozen=True)
-class WorldConfig:
-    """Generator settings of the true world."""
-
-    lane_width: float = 3.25
-    sidewalk_width: float = 2.5
-    marking_width: float = 0.2
-    dash_on: float = 3.0
-    dash_off: float = 6.0
-    floor_height: float = 3.0
-    levels_range: tuple[int, int] = (2, 7)
-    min_building_height: float = 3.0
-    parked_car_spacing: float = 7.0
-    parked_car_fraction: float = 0.4
-    min_parking_road_width: float = 6.0
-    tree_trunk_height: tuple[float, float] = (2.0, 3.0)
-    tree_crown_radius: tuple[float, float] = (1.5, 3.0)
-    lamp_height: tuple[float, float] = (6.0, 8.0)
-    #: Nearest a tree or pole stands to the carriageway: one on it (as a real OSM traffic-signal node
-    #: on the road way) moves to the kerb.
-    kerb_clearance: float = 0.7
-
-
 @dataclass
 class Walls:
     """Triangle mesh of building walls with per-face data for shading and semantics."""
@@ -104,28 +68,6 @@ class Walls:
     face_s0: np.ndarray  # [F] metres along the ring at the edge start (facade texture coordinate)
     face_p0: np.ndarray  # [F, 2] edge start
     face_dir: np.ndarray  # [F, 2] unit edge direction
-
-
-@dataclass
-class Props:
-    """Triangle mesh of what map features stand on the ground (trees, poles, barriers) with per-face
-    semantic class, linear albedo and whether the face glows after dark (lamp heads)."""
-
-    vertices: np.ndarray  # [V, 3] float64
-    faces: np.ndarray  # [F, 3] int32
-    face_class: np.ndarray  # [F] uint8, CLASSES id
-    face_albedo: np.ndarray  # [F, 3] float32
-    face_glow: np.ndarray  # [F] bool
-
-    @classmethod
-    def empty(cls) -> Props:
-        return cls(
-            np.zeros((0, 3)),
-            np.zeros((0, 3), np.int32),
-            np.zeros(0, np.uint8),
-            np.zeros((0, 3), np.float32),
-            np.zeros(0, bool),
-        )
 
 
 @dataclass
@@ -316,8 +258,6 @@ def build_world(
 ) -> World:
     """Derive the true world from roads, buildings and map features; missing building heights are
     sampled. Features draw their sizes from a stream of their own, so they leave the rest as it was."""
-    from holo.synth.features import feature_world  # it meshes with this module's classes
-
     cfg = cfg or WorldConfig()
     roads = [r for r in roads if len(r.coords) >= 2 and r.line.length > 0.5]
     if not roads:

@@ -114,3 +114,15 @@ def av2_synth(tmp_path_factory):
 @pytest.fixture(scope="session")
 def av2_root(av2_synth) -> Path:
     return av2_synth[0]
+
+
+@pytest.fixture
+def two_torch_threads():
+    """Learning tests whose fit depends on the order of float reductions run with two torch threads,
+    whatever runs them (a pytest-xdist worker keeps to one)."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(2)
+    yield
+    torch.set_num_threads(threads)

@@ -55,7 +55,7 @@ def _held_out_errors(module, dm):
     return pose_errors(pred, gt), pose_errors(prior, gt)
 
 
-def test_search_readout_places_held_out_drives_along_the_road(synth_root):
+def test_search_readout_places_held_out_drives_along_the_road(synth_root, two_torch_threads):
     module, dm = _module(synth_root, "search")
     opt = torch.optim.AdamW(module.model.parameters(), lr=1e-3)
     step = 0
@@ -71,7 +71,6 @@ def test_search_readout_places_held_out_drives_along_the_road(synth_root):
     model_err, prior_err = _held_out_errors(module, dm)
     along, along_prior = np.mean(model_err.longitudinal_m), np.mean(prior_err.longitudinal_m)
     lateral, lateral_prior = np.mean(model_err.lateral_m), np.mean(prior_err.lateral_m)
-    # Measured: 1.06 m along the road against the prior's 5.66 m, 2.53 m across against 4.16 m (the
-    # along-road error was 2.9 m after 50 steps and 1.8 m after 150).
+    # The along-road error falls below half the prior's within 200 steps on the held-out drives.
     assert along < 0.5 * along_prior, (along, along_prior)
     assert lateral < lateral_prior, (lateral, lateral_prior)

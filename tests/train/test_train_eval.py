@@ -446,7 +446,7 @@ def _stage_module(synth_root, stage: str, loss: dict | None = None, coarse: dict
     return module, next(iter(dm.train_dataloader()))
 
 
-def test_bev_stage_trains_perception_only_and_learns_it(synth_root, tmp_path):
+def test_bev_stage_trains_perception_only_and_learns_it(synth_root, tmp_path, two_torch_threads):
     """train.stage=bev: the BEV perception learns its segmentation (IoU in eval mode), nothing else moves."""
     from holo.metrics import IoUAccumulator
     from holo.train.module import HoloModule

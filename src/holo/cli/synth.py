@@ -19,7 +19,7 @@ DEFAULT_RESOLUTION = {"nuscenes": (800, 450), "av2": (512, 388)}
 #: What rendering imports beyond holo's core dependencies: the optional extra ``holo[synth]``.
 SYNTH_MODULES = ("trimesh", "embreex", "networkx")
 #: ``holo.synth.procedural.PRESETS``' names, here so that ``--help`` imports no geometry library.
-PRESET_NAMES = ("dense", "us-grid", "us-uniform", "suburb", "industrial")
+PRESET_NAMES = ("dense", "us-grid", "suburb", "industrial", "us-uniform")
 
 
 def require_synth() -> None:

@@ -96,35 +96,6 @@ PRESETS: dict[str, ProceduralConfig] = {
             empty_lot_parking=0.15,
         ),
     ),
-    "us-uniform": ProceduralConfig(
-        blocks=(3, 5),
-        block_size=(200.0, 200.0),
-        block_size_north=(90.0, 90.0),
-        jitter=0.0,
-        drop_fraction=0.0,
-        arterial_every=4,
-        street_width=11.0,
-        lot_size=(18.0, 18.0),
-        lot_rows=2,
-        lot_gap=(3.5, 3.5),
-        house_depth=13.0,
-        setback=8.0,
-        empty_lot_fraction=0.0,
-        levels=(1, 2),
-        street_clearance=2.5,
-        features=FeatureLayout(
-            street_trees=0.75,
-            tree_gap=0.15,
-            yard_trees=0.9,
-            crossings=0.3,
-            fences=0.35,
-            front_barriers=0.15,
-            front_grass=True,
-            park_blocks=0.0,
-            empty_lot_park=0.0,
-            empty_lot_parking=0.0,
-        ),
-    ),
     "suburb": ProceduralConfig(
         blocks=(5, 5),
         block_size=(90.0, 160.0),
@@ -186,6 +157,20 @@ PRESETS: dict[str, ProceduralConfig] = {
         ),
     ),
 }
+
+
+#: The us-grid made regular: equal blocks, no jitter or missing street, one house on every lot.
+PRESETS["us-uniform"] = replace(
+    PRESETS["us-grid"],
+    block_size=(200.0, 200.0),
+    block_size_north=(90.0, 90.0),
+    jitter=0.0,
+    drop_fraction=0.0,
+    lot_size=(18.0, 18.0),
+    lot_gap=(3.5, 3.5),
+    empty_lot_fraction=0.0,
+    features=replace(PRESETS["us-grid"].features, park_blocks=0.0, empty_lot_park=0.0, empty_lot_parking=0.0),
+)
 
 
 def preset(name: str, **overrides: object) -> ProceduralConfig:

@@ -7,7 +7,7 @@ import pytest
 import torch
 from omegaconf import OmegaConf
 
-from holo.data.datamodule import HoloDataModule, TrainingSet
+from holo.data.datamodule import HoloDataModule, TrainingSet, _check_training_area
 from holo.errors import InputError
 from holo_testing import synth_config
 
@@ -62,3 +62,15 @@ def test_extra_root_must_share_a_held_out_datasets_training_area(synth_root, tmp
         _module(base, [extra])
     set_areas(extra, [0.0, 0.0, 300.0, 200.0])
     assert len(_module(base, [extra]).train_set.datasets) == 2
+    # another world (no location in common) shares no map with the validation area: taken whole
+    other = tmp_path / "other" / "holo"
+    other.mkdir(parents=True)
+    meta = json.loads((extra / "holo" / "meta.json").read_text())
+    meta.pop("areas")
+    meta["locations"] = {f"other-{name}": v for name, v in meta["locations"].items()}
+    (other / "meta.json").write_text(json.dumps(meta))
+    _check_training_area(base, other.parent, 0)
+    meta["locations"].update(json.loads((base / "holo" / "meta.json").read_text())["locations"])
+    (other / "meta.json").write_text(json.dumps(meta))
+    with pytest.raises(InputError, match="training area None"):
+        _check_training_area(base, other.parent, 0)  # one world in common: its area must match

@@ -112,3 +112,23 @@ def test_semantic_terms_select_which_bce_counts_but_both_are_logged():
     assert build_loss(cfg).semantic_terms == ("bev",)
     with pytest.raises(InputError, match="semantic_terms"):
         build_loss(load_config("holo_nuscenes.yaml", **{"loss.semantic_terms": ["lidar"]}))
+
+
+def test_class_pos_weight_weighs_each_class_of_the_bce_by_its_own_positive_weight():
+    """Known values: a per-class weight equals the BCE of each channel with its own scalar weight."""
+    gt = torch.zeros(2, 3)
+    out, batch = outputs([gt.clone()]), targets(gt)
+    cfg = load_config("holo_nuscenes.yaml", **{"loss.class_pos_weight": {"building": 9.0}})
+    loss = build_loss(cfg)
+    _, terms = loss(out, batch)
+    per_channel = [
+        F.binary_cross_entropy_with_logits(
+            out["bev_logits"][:, c], batch["bev_target"][:, c], pos_weight=torch.tensor(w)
+        )
+        for c, w in enumerate([2.13, 9.0])
+    ]
+    torch.testing.assert_close(terms["bce_bev"], sum(per_channel) / 2)
+    with pytest.raises(InputError, match=r"loss.class_pos_weight.*\['pole'\]"):
+        build_loss(load_config("holo_nuscenes.yaml", **{"loss.class_pos_weight": {"pole": 9.0}}))
+    with pytest.raises(InputError, match="2 class positive weights for 3 classes"):
+        loss.bce(torch.zeros(1, 3, 4, 4), torch.zeros(1, 3, 4, 4))

@@ -600,3 +600,36 @@ def test_init_new_adds_a_branch_to_a_trained_model_and_refuses_anything_else(syn
     # Weights the model has no place for are refused, init_new or not.
     with pytest.raises(InputError, match="unexpected weights"):
         load_init_weights(camera_module(16), saved(dst, "s8.ckpt"), new=["bev.backbone.fine"])
+
+
+def test_init_new_grows_a_two_class_model_to_more_map_classes(synth_root, tmp_path):
+    """A 2-class run starts a model with more map classes: the heads and the map embedding named in
+    train.init_new keep the trained classes' weights in their leading block, so the grown BEV predicts
+    roads and buildings exactly as before; a larger weight outside init_new is refused."""
+    from holo.train.module import HoloModule
+    from holo.train.trainer import load_init_weights
+
+    def module(classes: list[str]) -> HoloModule:
+        cfg = synth_config(synth_root)
+        OmegaConf.update(cfg, "map.classes", classes)
+        return HoloModule(cfg).eval()
+
+    src = module(["road", "building"])
+    path = tmp_path / "two.ckpt"
+    torch.save(
+        {"state_dict": src.state_dict(), "hyper_parameters": {"cfg": OmegaConf.to_container(src.cfg)}}, path
+    )
+    dst = module(["road", "building", "tree", "pole"])
+    with pytest.raises(InputError, match="does not fit"):
+        load_init_weights(dst, str(path), new=["bev.seg_head"])  # the map encoder grew too
+    load_init_weights(
+        dst,
+        str(path),
+        new=["bev.seg_head", "map_encoder.embedding", "map_encoder.features.0", "map_encoder.seg_head"],
+    )
+    head, own = dst.state_dict()["model.bev.seg_head.weight"], src.state_dict()["model.bev.seg_head.weight"]
+    assert head.shape[0] == 4
+    torch.testing.assert_close(head[:2], own)
+    x = torch.randn(1, int(src.cfg.model.feature_dim), 8, 8)
+    with torch.no_grad():
+        torch.testing.assert_close(dst.model.bev.seg_head(x)[:, :2], src.model.bev.seg_head(x))

@@ -76,7 +76,8 @@ class DataSection:
     train_split: str = "train"
     val_split: str = "val"
     # More dataroots of the same dataset kind whose training splits join data.dataroot's (synthetic
-    # drives rendered with other seeds in the same training area); their other splits are not read.
+    # drives rendered with other seeds in the same training area, or of other worlds: procedural
+    # presets, other cities); their other splits are not read.
     extra_train_roots: list[str] = field(default_factory=list)
     image_size: list[int] = field(default_factory=lambda: [128, 352])  # H, W after resizing
     n_cameras: int = 6
@@ -288,6 +289,8 @@ class LossSection:
     lambda_ori: float = 10.0  # on the yaw error in degrees, as the authors' loss
     gamma: float = 0.85  # weight decay of earlier iterations
     pos_weight: float = 2.13  # BCE positive weight
+    # per map class (e.g. {pole: 35}): rare classes weighed up; a class not named takes pos_weight
+    class_pos_weight: dict[str, float] = field(default_factory=dict)
     translation_norm: str = "squared"  # paper Eq. 9: ||t_hat - t||_2^2; or euclidean
     semantic_terms: list[str] = field(
         default_factory=lambda: ["bev", "map"]

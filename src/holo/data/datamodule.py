@@ -126,13 +126,19 @@ EXTRA_ROOT_SEED_STEP = 1_000_003
 
 def _check_training_area(base: Path, extra: Path, k: int) -> None:
     """A synthetic dataroot with a held-out validation area (``holo synth --val-area``) takes extra
-    training drives only from its own training area: others could drive through its validation area."""
+    training drives of the same world only from its own training area: others could drive through its
+    validation area. Drives of another world (no location in common: another city, a procedural preset)
+    share no map with it and are taken whole."""
     from holo.data.synth_layout import read_meta
 
-    held_out = ((read_meta(base) or {}).get("areas") or {}).get("train")
+    base_meta, extra_meta = read_meta(base) or {}, read_meta(extra) or {}
+    held_out = (base_meta.get("areas") or {}).get("train")
     if held_out is None:
         return
-    theirs = ((read_meta(extra) or {}).get("areas") or {}).get("train")
+    if extra_meta.get("locations") and base_meta.get("locations"):
+        if not set(extra_meta["locations"]) & set(base_meta["locations"]):
+            return
+    theirs = (extra_meta.get("areas") or {}).get("train")
     if (
         theirs is None
         or len(theirs) != len(held_out)

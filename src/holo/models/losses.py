@@ -35,6 +35,7 @@ import torch.nn.functional as F
 from omegaconf import DictConfig
 from torch import nn
 
+from holo.config import map_classes
 from holo.config.schema import LossSection
 from holo.errors import InputError
 from holo.geometry import angle_diff
@@ -52,7 +53,7 @@ class HoloLoss(nn.Module):
         lambda_trans: float = LossSection.lambda_trans,
         lambda_ori: float = LossSection.lambda_ori,
         gamma: float = LossSection.gamma,
-        pos_weight: float = LossSection.pos_weight,
+        pos_weight: float | list[float] = LossSection.pos_weight,
         translation_norm: str = LossSection.translation_norm,
         semantic_terms: tuple[str, ...] = SEMANTIC_TERMS,
         lambda_corner: float = LossSection.lambda_corner,
@@ -95,9 +96,15 @@ class HoloLoss(nn.Module):
             )
         # train.stage=search: the weight and temperature of the search posterior's NLL.
         self.lambda_search, self.search_temperature = lambda_search, search_temperature
-        self.register_buffer("pos_weight", torch.tensor(float(pos_weight)), persistent=False)
+        # One positive weight for every class, or one per class (the channels of [B, C, H, W] rasters).
+        w = torch.tensor(pos_weight, dtype=torch.float32)
+        self.register_buffer("pos_weight", w if w.dim() == 0 else w[:, None, None], persistent=False)
 
     def bce(self, logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        if self.pos_weight.dim() and logits.shape[-3] != len(self.pos_weight):
+            raise InputError(
+                f"loss: {len(self.pos_weight)} class positive weights for {logits.shape[-3]} classes"
+            )
         return F.binary_cross_entropy_with_logits(logits.float(), target.float(), pos_weight=self.pos_weight)
 
     def forward(
@@ -169,13 +176,23 @@ def readout_nll(
 def build_loss(cfg: DictConfig) -> HoloLoss:
     """The loss described by the ``loss`` section of ``cfg``."""
     c = cfg.loss
+    classes = map_classes(cfg)
+    per_class = dict(c.get("class_pos_weight") or {})
+    unknown = sorted(set(per_class) - set(classes))
+    if unknown:
+        raise InputError(
+            f"config field 'loss.class_pos_weight' names {unknown}, not in map.classes {classes}"
+        )
+    pos_weight = (
+        [float(per_class.get(k, c.pos_weight)) for k in classes] if per_class else float(c.pos_weight)
+    )
     try:
         return HoloLoss(
             lambda_sem=float(c.lambda_sem),
             lambda_trans=float(c.lambda_trans),
             lambda_ori=float(c.lambda_ori),
             gamma=float(c.gamma),
-            pos_weight=float(c.pos_weight),
+            pos_weight=pos_weight,
             translation_norm=c.translation_norm,
             semantic_terms=tuple(c.semantic_terms),
             lambda_corner=c.lambda_corner,

@@ -232,7 +232,10 @@ def load_init_weights(
     model, each of which must fit exactly, so a matcher can start from a HOLO run's perception; None
     loads the whole model. ``new`` (``train.init_new``) names prefixes of the model's weights, relative
     to the model (e.g. ``bev.backbone.fine``), that the checkpoint may lack: a branch added to a trained
-    model keeps its own initialisation. Every other weight must be there and fit.
+    model keeps its own initialisation. A weight under those prefixes that the model holds larger (more
+    map classes appended to ``map.classes``: the segmentation heads, the map embedding) takes the
+    checkpoint's values in its leading block and keeps its own initialisation in the rest. Every other
+    weight must be there and fit.
     """
     state = {
         k: v.float() if v.dtype == torch.float16 else v
@@ -240,6 +243,7 @@ def load_init_weights(
     }
     try:
         if modules is None:
+            state = _grown(state, module.state_dict(), new)
             missing, unexpected = module.load_state_dict(state, strict=not new)
             if unexpected:
                 raise RuntimeError(f"unexpected weights {sorted(unexpected)[:5]}")
@@ -256,6 +260,26 @@ def load_init_weights(
             sub.load_state_dict(part)
     except RuntimeError as exc:
         raise InputError(f"train.init_checkpoint {path} does not fit this model: {exc}") from exc
+
+
+def _grown(state: dict, own: dict, new: list[str] | tuple[str, ...]) -> dict:
+    """``state`` with each weight under a ``new`` prefix that ``own`` holds larger in every dimension
+    written into a copy of ``own``'s tensor (leading block); other weights as they are."""
+    out = dict(state)
+    for k, v in state.items():
+        mine = own.get(k)
+        if (
+            mine is None
+            or mine.shape == v.shape
+            or not any(k.startswith(f"model.{p}") for p in new)
+            or mine.dim() != v.dim()
+            or any(a > b for a, b in zip(v.shape, mine.shape, strict=True))
+        ):
+            continue
+        grown = mine.detach().clone()
+        grown[tuple(slice(0, n) for n in v.shape)] = v
+        out[k] = grown
+    return out
 
 
 def launch_rank() -> int:

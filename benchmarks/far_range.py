@@ -17,14 +17,12 @@ from pathlib import Path
 
 import torch
 
-from holo.config import apply_overrides, grids
+from holo.config import apply_overrides, grids, map_classes
 from holo.data.datamodule import build_dataset
 from holo.data.dataset import collate
 from holo.errors import InputError
 from holo.inference import checkpoint_config, load_model
 from holo.viz.bev import bev_comparison_figure
-
-CLASS_NAMES = ["road", "building"]
 
 
 def largest_misses(samples: dict[str, list], n: int) -> list[tuple[str, float]]:
@@ -71,7 +69,7 @@ def main() -> None:
             rows.append((f"{token[:8]}: {err:.1f} m off", prob, batch["bev_target"][0].float().numpy()))
     ring = args.ring_m if args.ring_m is not None else float(cfg.model.lift.depth[1])
     path = bev_comparison_figure(
-        rows, bev_grid, CLASS_NAMES, args.out, ring_m=ring,
+        rows, bev_grid, list(map_classes(cfg)), args.out, ring_m=ring,
         ring_label=f"{ring:g} m, where the depth bins end" if args.ring_m is None else "",
         title=f"{bev_grid.height_m:g} m BEV in the ego frame: the camera model's {len(rows)} largest misses, "
         "one per drive",

@@ -32,7 +32,7 @@ loss:
 train:
   init_checkpoint: src/holo/assets/holo_synth_helsinki.ckpt
   init_new: [bev.seg_head, map_encoder.embedding, map_encoder.features.0, map_encoder.seg_head]
-  steps: 1500
-  val_every: 500
+  steps: 1200
+  val_every: 400
   ckpt_every: 100
   threads: 2

@@ -633,3 +633,10 @@ def test_init_new_grows_a_two_class_model_to_more_map_classes(synth_root, tmp_pa
     x = torch.randn(1, int(src.cfg.model.feature_dim), 8, 8)
     with torch.no_grad():
         torch.testing.assert_close(dst.model.bev.seg_head(x)[:, :2], src.model.bev.seg_head(x))
+    # The grown map encoder computes the two-class one's features whatever the new classes' rasters hold
+    # (its first convolution is zero on their inputs), so HOLO's estimator reads the map as it was trained.
+    raster = (torch.rand(1, 4, 64, 64) > 0.5).float()
+    with torch.no_grad():
+        phi, _ = dst.model.map_encoder(raster)
+        torch.testing.assert_close(phi, src.model.map_encoder(raster[:, :2])[0])
+        assert dst.model.map_encoder.embedding[2:].abs().sum() > 0  # the new classes' embeddings can learn

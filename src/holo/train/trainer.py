@@ -264,7 +264,10 @@ def load_init_weights(
 
 def _grown(state: dict, own: dict, new: list[str] | tuple[str, ...]) -> dict:
     """``state`` with each weight under a ``new`` prefix that ``own`` holds larger in every dimension
-    written into a copy of ``own``'s tensor (leading block); other weights as they are."""
+    written into a copy of ``own``'s tensor (leading block); other weights as they are. A weight grown
+    along its input dimension (dim 1 of a convolution or linear weight: new map classes entering the
+    map encoder) is zero on the new inputs, so the grown layer computes what the checkpoint's did and the
+    new inputs start to matter only as they are trained; new outputs keep their fresh initialization."""
     out = dict(state)
     for k, v in state.items():
         mine = own.get(k)
@@ -277,6 +280,8 @@ def _grown(state: dict, own: dict, new: list[str] | tuple[str, ...]) -> dict:
         ):
             continue
         grown = mine.detach().clone()
+        if v.dim() >= 2 and mine.shape[1] > v.shape[1]:
+            grown[:, v.shape[1] :] = 0
         grown[tuple(slice(0, n) for n in v.shape)] = v
         out[k] = grown
     return out

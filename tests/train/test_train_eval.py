@@ -620,8 +620,9 @@ def test_init_new_grows_a_two_class_model_to_more_map_classes(synth_root, tmp_pa
         {"state_dict": src.state_dict(), "hyper_parameters": {"cfg": OmegaConf.to_container(src.cfg)}}, path
     )
     dst = module(["road", "building", "tree", "pole"])
-    with pytest.raises(InputError, match="does not fit"):
+    with pytest.raises(InputError, match="does not fit this model: size mismatch for ") as err:
         load_init_weights(dst, str(path), new=["bev.seg_head"])  # the map encoder grew too
+    assert "\n" not in str(err.value)
     load_init_weights(
         dst,
         str(path),

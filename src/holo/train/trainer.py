@@ -259,7 +259,10 @@ def load_init_weights(
                 raise InputError(f"train.init_checkpoint {path} has no weights of {name!r}")
             sub.load_state_dict(part)
     except RuntimeError as exc:
-        raise InputError(f"train.init_checkpoint {path} does not fit this model: {exc}") from exc
+        # torch lists every mismatch on its own line; the first names the problem.
+        lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+        detail = lines[1] if len(lines) > 1 and "Error(s) in loading" in lines[0] else lines[0]
+        raise InputError(f"train.init_checkpoint {path} does not fit this model: {detail}") from exc
 
 
 def _grown(state: dict, own: dict, new: list[str] | tuple[str, ...]) -> dict:

@@ -34,5 +34,3 @@ train:
   init_new: [bev.seg_head, map_encoder.embedding, map_encoder.features.0, map_encoder.seg_head]
   steps: 1200
   val_every: 400
-  ckpt_every: 100
-  threads: 2

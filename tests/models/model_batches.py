@@ -10,7 +10,7 @@ import torch.nn.functional as F
 from omegaconf import DictConfig, OmegaConf
 
 from holo import config as holo_config
-from holo.config import grids
+from holo.config import grids, map_classes
 from holo.data.batch import INPUT_KEYS, TARGET_KEYS, check_batch
 from holo.geometry import SE2, apply_homography, homography_to_corners, relative_pose_to_homography
 
@@ -46,9 +46,11 @@ def load_config(name: str, **overrides) -> DictConfig:
     return cfg
 
 
-def random_raster(n: int, h: int, w: int, gen: torch.Generator, blob_px: int = 8) -> torch.Tensor:
-    """[n, 2, h, w] 0/1 masks of smooth random blobs (a stand-in for roads and buildings)."""
-    noise = torch.rand(n, 2, max(1, h // blob_px), max(1, w // blob_px), generator=gen)
+def random_raster(
+    n: int, h: int, w: int, gen: torch.Generator, blob_px: int = 8, classes: int = 2
+) -> torch.Tensor:
+    """[n, classes, h, w] 0/1 masks of smooth random blobs (a stand-in for the map classes)."""
+    noise = torch.rand(n, classes, max(1, h // blob_px), max(1, w // blob_px), generator=gen)
     return (F.interpolate(noise, size=(h, w), mode="bilinear", align_corners=False) > 0.6).float()
 
 
@@ -80,7 +82,8 @@ def make_batch(
         -1,
     )
     h_gt = relative_pose_to_homography(SE2(rel.double()), bev, map_grid).float()
-    map_raster = random_raster(batch, map_grid.height, map_grid.width, gen)
+    n_classes = len(map_classes(cfg))
+    map_raster = random_raster(batch, map_grid.height, map_grid.width, gen, classes=n_classes)
     if exact_warp:
         uv = bev.pixel_centers(torch.float64).reshape(1, -1, 2).expand(batch, -1, -1)
         q = apply_homography(h_gt.double(), uv)
@@ -88,7 +91,7 @@ def make_batch(
         grid = norm.view(batch, bev.height, bev.width, 2).float()
         bev_target = (F.grid_sample(map_raster, grid, mode="nearest", align_corners=False) > 0.5).float()
     else:
-        bev_target = random_raster(batch, bev.height, bev.width, gen)
+        bev_target = random_raster(batch, bev.height, bev.width, gen, classes=n_classes)
     out = {
         "images": torch.randn(batch, n_cam, 3, h_img, w_img, generator=gen),
         "intrinsics": k.expand(batch, -1, -1, -1).clone(),

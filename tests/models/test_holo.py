@@ -7,7 +7,7 @@ from efficientnet_pytorch import EfficientNet
 from model_batches import CONFIGS, load_config, make_batch
 
 from holo import config as holo_config
-from holo.config import grids
+from holo.config import grids, map_classes
 from holo.errors import InputError
 from holo.geometry import dlt
 from holo.models import build_loss, build_model
@@ -46,8 +46,9 @@ def check_outputs(cfg, out, b: int) -> None:
     ):
         assert len(out[key]) == n and all(t.shape == shape for t in out[key]), key
         assert all(torch.isfinite(t).all() for t in out[key] if t.is_floating_point()), key
-    assert out["bev_logits"].shape == (b, 2, bev.height, bev.width)
-    assert out["map_logits"].shape == (b, 2, map_grid.height, map_grid.width)
+    c = len(map_classes(cfg))
+    assert out["bev_logits"].shape == (b, c, bev.height, bev.width)
+    assert out["map_logits"].shape == (b, c, map_grid.height, map_grid.width)
 
 
 @pytest.mark.parametrize("name", ALL_CONFIGS)

@@ -234,8 +234,8 @@ def load_init_weights(
     to the model (e.g. ``bev.backbone.fine``), that the checkpoint may lack: a branch added to a trained
     model keeps its own initialisation. A weight under those prefixes that the model holds larger (more
     map classes appended to ``map.classes``: the segmentation heads, the map embedding) takes the
-    checkpoint's values in its leading block and keeps its own initialisation in the rest. Every other
-    weight must be there and fit.
+    checkpoint's values in its leading block (``_grown``: zero on new inputs, its own initialisation on
+    new outputs). Every other weight must be there and fit.
     """
     state = {
         k: v.float() if v.dtype == torch.float16 else v

@@ -23,13 +23,16 @@ def test_fit_coarse_writes_per_ring_models_that_eval_uses(camera_checkpoint, tmp
                 "0",
                 "--out",
                 str(out),
+                "sequence.spread_floor_m=[1.5,0.25]",
             ]
         )
         == 0
     )
     captured = capsys.readouterr()
     assert "fitted on 4 samples of split 'train'" in captured.err and f"wrote {out}" in captured.err
-    coarse = OmegaConf.create(torch.load(out, weights_only=False)["hyper_parameters"]["cfg"]).model.coarse
+    saved = OmegaConf.create(torch.load(out, weights_only=False)["hyper_parameters"]["cfg"])
+    assert list(saved.sequence.spread_floor_m) == [1.5, 0.25]  # the overrides travel with the fit
+    coarse = saved.model.coarse
     assert coarse.enabled and coarse.refine_iterations == 0 and list(coarse.rings_m) == [10.0, 20.0]
     for cls in (coarse.road, coarse.building):
         assert len(cls.probs) == len(cls.marginal) == 3

@@ -269,3 +269,38 @@ def test_coarse_stage_with_no_refinement_returns_the_search_estimate():
                 **{"model.coarse.enabled": True, "model.coarse.refine_iterations": 9},
             )
         )
+
+
+def test_a_refinement_weighing_the_search_heavily_keeps_its_estimate():
+    """HOLO's iterations after the search with the search's LLR added to their candidate logits: an
+    untrained readout alone drifts off the search's estimate, with the search weighed heavily it stays
+    within the finest candidate step of it; a weight needs the search readout."""
+    base = {
+        "model.coarse.enabled": True,
+        "model.coarse.refine_iterations": 2,
+        "model.estimator.readout": "search",
+    }
+    cfg = load_config("holo_synth_oracle.yaml", **base)
+    batch = make_batch(cfg, batch=2, exact_warp=True)
+    torch.manual_seed(0)
+    alone = build_model(cfg).eval()
+    weighed = build_model(
+        load_config("holo_synth_oracle.yaml", **base, **{"model.coarse.refine_search_weight": 100.0})
+    )
+    weighed.load_state_dict(alone.state_dict())
+    weighed.eval()
+    with torch.no_grad():
+        out_alone, out_weighed = alone(batch), weighed(batch)
+    torch.testing.assert_close(out_alone["coarse_pose_tile"], out_weighed["coarse_pose_tile"])
+    coarse = out_weighed["coarse_pose_tile"]
+    drift_alone = (out_alone["pose_tile"][-1][:, :2] - coarse[:, :2]).norm(dim=-1)
+    drift_weighed = (out_weighed["pose_tile"][-1][:, :2] - coarse[:, :2]).norm(dim=-1)
+    assert (drift_weighed < 0.6).all() and (drift_alone > drift_weighed).all(), (drift_alone, drift_weighed)
+    with pytest.raises(InputError, match="refine_search_weight"):
+        build_model(
+            load_config(
+                "holo_synth_oracle.yaml",
+                **{**base, "model.estimator.readout": "regression"},
+                **{"model.coarse.refine_search_weight": 1.0},
+            )
+        )

@@ -137,3 +137,39 @@ def test_position_spread_of_a_posterior_uniform_along_a_line(yaw, along_is_forwa
     two = one.clone()
     two[0, 0, r + 10, r] = 0.0
     torch.testing.assert_close(vol.position_spread(two, torch.zeros(1))[0], torch.tensor([5.0, 0.0]))
+
+
+def test_sample_reads_the_candidates_and_interpolates_between_them():
+    """A pose on a candidate reads its score, one halfway to the next shift or yaw the mean of the two;
+    outside the support or the searched yaws, the sample's lowest finite score."""
+    vol = _volume("box")
+    n_yaw, ns, _ = vol.volume_shape
+    torch.manual_seed(0)
+    score = vol.mask(torch.randn(1, n_yaw, ns, ns), torch.zeros(1))
+    r, mpp = vol.shift_px, MAP.mpp
+    k, i, j = 3, r + 5, r - 7  # a candidate inside the square
+    f, l, yaw = -(i - r) * mpp, -(j - r) * mpp, float(vol.yaws[k])
+    poses = torch.tensor(
+        [
+            [f, l, yaw],
+            [f, l - 0.5 * mpp, yaw],  # halfway to column j + 1
+            [f - 0.5 * mpp, l, yaw],  # halfway to row i + 1
+            [f, l, yaw + 0.5 * vol.yaw_step],  # halfway to yaw k + 1
+            [f, l, float(vol.yaws[-1]) + 2 * vol.yaw_step],  # beyond the searched yaws
+            [40.0, 40.0, yaw],  # outside the ±30 m square
+        ]
+    )[None]
+    got = vol.sample(score, poses)[0]
+    s = score[0]
+    low = s[torch.isfinite(s)].min()
+    want = torch.stack(
+        [
+            s[k, i, j],
+            (s[k, i, j] + s[k, i, j + 1]) / 2,
+            (s[k, i, j] + s[k, i + 1, j]) / 2,
+            (s[k, i, j] + s[k + 1, i, j]) / 2,
+            low,
+            low,
+        ]
+    )
+    torch.testing.assert_close(got, want, atol=1e-5, rtol=0)

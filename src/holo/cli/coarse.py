@@ -4,7 +4,8 @@ The exhaustive coarse stage (``model.coarse``) scores poses with P(BEV class | d
 pixels of that class). Its defaults describe true BEV masks; a camera model's predicted BEV is softer
 and differently biased, so the probabilities are refitted, at the true poses of training samples, to
 the BEV that the model itself predicts. ``--out`` writes a copy of the checkpoint whose stored config
-carries the fitted section with the coarse stage enabled.
+carries the fitted section with the coarse stage enabled, and the overrides given on the command line
+(``sequence.spread_floor_m=[...]``, a dataroot): the checkpoint holds the config it was fitted with.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ def _fit(args: argparse.Namespace) -> int:
     from omegaconf import OmegaConf
     from torch.utils.data import DataLoader
 
-    from holo.config import grids
+    from holo.config import apply_overrides, grids
     from holo.data.datamodule import build_dataset
     from holo.data.dataset import collate
     from holo.errors import InputError
@@ -82,7 +83,7 @@ def _fit(args: argparse.Namespace) -> int:
     log.info(f"fitted on {len(ds.frames)} samples of split '{args.split}'")
     if args.out:
         ckpt, stored = read_checkpoint(args.checkpoint)
-        saved = OmegaConf.merge(stored, {"model": {"coarse": section}})
+        saved = OmegaConf.merge(apply_overrides(stored, args.overrides), {"model": {"coarse": section}})
         ckpt["hyper_parameters"]["cfg"] = OmegaConf.to_container(saved, resolve=True)
         out = Path(args.out)
         with atomic_path(out) as tmp:

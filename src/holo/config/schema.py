@@ -246,6 +246,9 @@ class CoarseSection(SearchSection):
 
     enabled: bool = False
     refine_iterations: int | None = None  # iterations after the search (null: all; 0: the search alone)
+    # The search's LLR, times this weight, added to the refining iterations' candidate logits (search
+    # readout): the refinement weighs HOLO's correlation against the search's evidence (0: HOLO's alone).
+    refine_search_weight: float = 0.0
 
 
 @dataclass

@@ -120,10 +120,13 @@ class CorrelationEstimator(nn.Module):
         phi_map: torch.Tensor,
         init_pose: torch.Tensor | None = None,
         iterations: int | None = None,
+        prior: Callable[[torch.Tensor], torch.Tensor] | None = None,
     ) -> dict[str, list[torch.Tensor]]:
         """Per-iteration estimates from the prior, or from ``init_pose`` [B, 3] (tile frame: a coarse
         stage's estimate). The offset channel is measured from the starting estimate either way.
-        ``iterations`` (default: the configured number) may be 0: the starting estimate is returned."""
+        ``iterations`` (default: the configured number) may be 0: the starting estimate is returned.
+        ``prior`` (search readout only): log-evidence of candidate poses [B, K, 3] -> [B, K] added to
+        each iteration's candidate logits."""
         f_bev, f_map = self.encoder(phi_bev), self.encoder(phi_map)
         if init_pose is None:
             state = prior_state(self.bev, self.map_grid, phi_bev.shape[0], phi_bev.device)
@@ -137,7 +140,9 @@ class CorrelationEstimator(nn.Module):
         if n == 0:
             return stack_states([state])
         if self.readout == "search":
-            return self._search(f_bev, pyramid, state, n)
+            return self._search(f_bev, pyramid, state, n, prior)
+        if prior is not None:
+            raise ValueError("a prior over candidate poses needs model.estimator.readout 'search'")
         for _ in range(n):
             with float32_region(phi_bev):
                 x = self.project(state.h.detach() if self.detach_lookup else state.h)
@@ -146,13 +151,20 @@ class CorrelationEstimator(nn.Module):
             states.append(state)
         return stack_states(states)
 
-    def _search(self, f_bev: torch.Tensor, pyramid: list[torch.Tensor], state: PoseState, n: int) -> dict:
+    def _search(
+        self,
+        f_bev: torch.Tensor,
+        pyramid: list[torch.Tensor],
+        state: PoseState,
+        n: int,
+        prior: Callable[[torch.Tensor], torch.Tensor] | None,
+    ) -> dict:
         """The local-search readout's iterations; from a coarse estimate, the last ``n`` of the schedule."""
         states, steps = [], []
         with float32_region(f_bev):
             weights = self.search.cell_weights(f_bev.float())
             for i in range(self.iterations - n, self.iterations):
-                corners, step = self.search(pyramid, weights, state.pose.detach(), i)
+                corners, step = self.search(pyramid, weights, state.pose.detach(), i, prior)
                 state = state_from_corners(corners, state, self.bev, self.map_grid)
                 states.append(state)
                 steps.append(step)

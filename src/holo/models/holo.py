@@ -42,12 +42,14 @@ class HOLO(LocalizationModel):
         grids: tuple[GridSpec, GridSpec],
         coarse: TemplateMatcher | None = None,
         coarse_iterations: int | None = None,
+        search_weight: float = 0.0,
     ):
         super().__init__()
         self.bev, self.map_encoder, self.estimator = bev, map_encoder, estimator
         self.bev_grid, self.map_grid = grids
         self.coarse = coarse
         self.coarse_iterations = coarse_iterations  # refinement iterations after the coarse stage
+        self.search_weight = search_weight  # the search's LLR in the refining iterations' logits
 
     def check_batch(self, batch: dict[str, torch.Tensor]) -> None:
         check_inputs(batch, self.bev, self.bev_grid, self.map_grid)
@@ -99,7 +101,7 @@ class HOLO(LocalizationModel):
     def forward(self, batch: dict[str, torch.Tensor]) -> dict[str, Any]:
         self.check_batch(batch)
         phi_bev, bev_logits = self.bev(batch)
-        init = None
+        init, prior = None, None
         if self.coarse is not None:
             # Coarse-to-fine: an exhaustive search of this model's BEV probabilities (the true masks for
             # the oracle) over the tile gives the estimate the iterations start from.
@@ -111,8 +113,14 @@ class HOLO(LocalizationModel):
                 map_logits = self.coarse.map_logits(batch["map"])
                 return {**self.pick(volume), "bev_logits": bev_logits, "map_logits": map_logits}
             init, score, margin = self.coarse.refine(volume)
+            if self.search_weight > 0:
+                coarse, w = self.coarse, self.search_weight
+
+                def prior(cand: torch.Tensor) -> torch.Tensor:
+                    return w * coarse.sample(volume, cand)
+
         phi_map, map_logits = self.map_encoder(batch["map"])
-        kw = {} if init is None else {"init_pose": init, "iterations": self.coarse_iterations}
+        kw = {} if init is None else {"init_pose": init, "iterations": self.coarse_iterations, "prior": prior}
         out = self.estimator(phi_bev, phi_map, **kw)
         out["bev_logits"], out["map_logits"] = bev_logits, map_logits
         if init is not None:
@@ -209,4 +217,11 @@ def build_model(cfg: DictConfig, template_bev: BEVPerception | None = None) -> L
                 f"model.coarse.refine_iterations must be in [0, {estimator.iterations}] or null, got {refine}"
             )
         refine = None if refine is None else int(refine)
+        weight = float(m.coarse.refine_search_weight)
+        if not weight >= 0 or (weight > 0 and est.readout != "search"):
+            raise InputError(
+                "model.coarse.refine_search_weight must be >= 0, and above 0 only with "
+                f"model.estimator.readout 'search', got {weight} with readout {est.readout!r}"
+            )
+        return HOLO(bev, map_encoder, estimator, (bev_grid, map_grid), coarse, refine, weight)
     return HOLO(bev, map_encoder, estimator, (bev_grid, map_grid), coarse, refine)

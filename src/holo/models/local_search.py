@@ -23,6 +23,7 @@ to the loss (``HoloLoss``' readout NLL: the candidates near the true pose are th
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import NamedTuple
 
 import torch
@@ -99,11 +100,18 @@ class LocalSearchReadout(nn.Module):
         return w / w.sum(1, keepdim=True).clamp_min(1e-6)
 
     def forward(
-        self, pyramid: list[torch.Tensor], weights: torch.Tensor, pose: torch.Tensor, index: int
+        self,
+        pyramid: list[torch.Tensor],
+        weights: torch.Tensor,
+        pose: torch.Tensor,
+        index: int,
+        prior: Callable[[torch.Tensor], torch.Tensor] | None = None,
     ) -> tuple[torch.Tensor, SearchStep]:
         """Search around ``pose`` [B, 3] (tile frame) at iteration ``index`` of the schedule.
 
-        Returns the new pose's BEV corners [B, 4, 2] in map-tile pixels and the scored candidates.
+        ``prior`` maps the candidate poses [B, K, 3] to log-evidence [B, K] added to their logits (the
+        exhaustive search's, when HOLO refines it). Returns the new pose's BEV corners [B, 4, 2] in
+        map-tile pixels and the scored candidates.
         """
         b = pose.shape[0]
         s = self.scale(index)
@@ -130,6 +138,8 @@ class LocalSearchReadout(nn.Module):
         cand = rotated[:, :, None, :].expand(-1, -1, dfl.shape[0], -1).clone()
         cand[..., :2] = cand[..., :2] + dfl
         cand = cand.reshape(b, -1, 3)
+        if prior is not None:
+            logits = logits + prior(cand)
         yaw_spacing = (2 * self.yaw_span * s / (k - 1)) if k > 1 else math.radians(1.0)
         lvl_step = (2.0 ** self.offset_level.float()) * step_m
         spacing = torch.stack([lvl_step, torch.full_like(lvl_step, yaw_spacing)], -1).repeat(k, 1)

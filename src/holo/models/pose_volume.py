@@ -67,6 +67,11 @@ def _parabola(s_minus: torch.Tensor, s0: torch.Tensor, s_plus: torch.Tensor) -> 
     return torch.where(ok, off.clamp(-0.5, 0.5), torch.zeros_like(off))
 
 
+def _unit(index: torch.Tensor, n: int) -> torch.Tensor:
+    """Continuous indices 0..n-1 -> grid_sample's [-1, 1] with align_corners=True."""
+    return 2 * index / max(n - 1, 1) - 1
+
+
 #: The supports a search can be restricted to (``model.template.support`` etc.).
 SUPPORTS = ("box", "disk")
 
@@ -283,6 +288,30 @@ class PoseVolume(nn.Module):
             [torch.stack([c, s], -1), torch.stack([-s, c], -1)], 1
         )  # [B, 2 (along, across), 2]
         return torch.einsum("bkc,bcd,bkd->bk", axes, cov, axes).clamp(min=0).sqrt().float()
+
+    def sample(self, score: torch.Tensor, pose_tile: torch.Tensor) -> torch.Tensor:
+        """Scores [B, n_yaw, 2r+1, 2r+1] read at relative poses [B, K, 3] by trilinear interpolation
+        between the candidates -> [B, K]. Outside the support, and beyond the searched shifts and
+        yaws, a pose gets the sample's lowest finite score (a finite floor keeps the sum with other
+        evidence finite)."""
+        b, k, _ = pose_tile.shape
+        n_yaw, ns, _ = self.volume_shape
+        finite = torch.isfinite(score)
+        low = score.masked_fill(~finite, float("inf")).flatten(1).amin(1)
+        low = torch.where(torch.isfinite(low), low, torch.zeros_like(low))
+        filled = torch.where(finite, score, low[:, None, None, None])
+        uv = self.map_grid.metric_to_pixel(pose_tile[..., :2].reshape(-1, 2).double()).view(b, k, 2)
+        r = self.shift_px
+        j = uv[..., 0] - self.map_grid.width / 2.0 + r
+        i = uv[..., 1] - self.map_grid.height / 2.0 + r
+        dyaw = pose_tile[..., 2].double() - self.yaws[0]
+        kk = torch.atan2(torch.sin(dyaw), torch.cos(dyaw)) / self.yaw_step
+        grid = torch.stack([_unit(j, ns), _unit(i, ns), _unit(kk, n_yaw)], -1).view(b, 1, 1, k, 3)
+        out = F.grid_sample(
+            filled[:, None].float(), grid.float(), mode="bilinear", padding_mode="border", align_corners=True
+        )
+        inside = (j >= 0) & (j <= ns - 1) & (i >= 0) & (i <= ns - 1) & (kk >= 0) & (kk <= n_yaw - 1)
+        return torch.where(inside, out.view(b, k), low[:, None].float())
 
     def cell_of(self, pose_tile: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Nearest candidate of relative poses [B, 3] -> (flat index [B] into the volume, inside [B]:

@@ -1,6 +1,6 @@
 # A BEV-only stage on top of holo_img128.yaml: the camera BEV segmentation trained alone
 # (train.stage=bev: BCE on the BEV, the map encoder and estimator untouched), validated with the
-# exhaustive search (model.coarse) that the shipped model uses, with class models refitted by
+# exhaustive search (model.coarse) that holo's camera models use, with class models refitted by
 # `holo fit-coarse` to holo_img128's BEV. Why: in the full loss the pose terms (1e3-4e3) outweigh the
 # weighted BEV BCE (~300) and take most of the gradient norm clipped at 1.0.
 # Train: holo train configs/bench/holo_img128_bev.yaml --run-dir RUN \

@@ -1,10 +1,10 @@
-# HOLO as the refinement stage of the shipped model: the exhaustive search runs during training too
+# HOLO as the refinement stage of the two-class camera model: the exhaustive search runs during training too
 # (model.coarse), so the local-search readout learns from where the search actually lands (its
 # errors, not the ±30 m prior) and runs the last 3 iterations of its schedule: windows of ±4 m, then
 # ±2 m twice at the coarser correlation level (±2 / ±1 m at the finer), steps of 0.25-1 m and yaws
-# ±3.75 then ±1.9°. BEV from the shipped checkpoint
-# (fixed); map encoder and estimator start from the shipped checkpoint's and are fine-tuned.
-# Coarse class models: those of the shipped checkpoint (holo fit-coarse on its BEV).
+# ±3.75 then ±1.9°. BEV from the two-class checkpoint (runs/bench/two_class.ckpt, fixed); map encoder
+# and estimator start from its own and are fine-tuned. Coarse class models: that checkpoint's
+# (holo fit-coarse on its BEV).
 # Train: holo train configs/bench/holo_refine.yaml --run-dir RUN
 # Measured (docs/benchmark.md, "HOLO's estimator with the local-search readout"): 600 steps leave the
 # camera search worse on held-out Helsinki (R@1m 39.84 -> 28.94 %, R@2m 60.81 -> 51.22 %); not shipped.

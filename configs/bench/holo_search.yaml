@@ -1,6 +1,7 @@
-# Benchmark variant: HOLO with the local-search readout (holo_oracle_search.yaml) on the shipped camera
-# model's BEV: the BEV network comes from the shipped checkpoint and stays fixed, the map encoder and
-# the estimator are trained. Images at the shipped model's 128x352.
+# Benchmark variant: HOLO with the local-search readout (holo_oracle_search.yaml) on the two-class camera
+# model's BEV (runs/bench/two_class.ckpt: the two-class model that README's "Made by" builds first):
+# its BEV network stays fixed, the map encoder and the estimator are
+# trained. Images at 128x352.
 defaults: [holo.yaml]
 data:
   image_size: [128, 352]
@@ -10,6 +11,6 @@ model:
 loss:
   translation_norm: euclidean
 train:
-  init_checkpoint: src/holo/assets/holo_synth_helsinki.ckpt
+  init_checkpoint: runs/bench/two_class.ckpt
   init_modules: [bev]
   freeze: [bev]

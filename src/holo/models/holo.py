@@ -114,10 +114,9 @@ class HOLO(LocalizationModel):
                 return {**self.pick(volume), "bev_logits": bev_logits, "map_logits": map_logits}
             init, score, margin = self.coarse.refine(volume)
             if self.search_weight > 0:
-                coarse, w = self.coarse, self.search_weight
 
                 def prior(cand: torch.Tensor) -> torch.Tensor:
-                    return w * coarse.sample(volume, cand)
+                    return self.search_weight * self.coarse.sample(volume, cand)
 
         phi_map, map_logits = self.map_encoder(batch["map"])
         kw = {} if init is None else {"init_pose": init, "iterations": self.coarse_iterations, "prior": prior}
@@ -208,7 +207,7 @@ def build_model(cfg: DictConfig, template_bev: BEVPerception | None = None) -> L
         if isinstance(exc, InputError):
             raise
         raise InputError(f"config: {exc}") from exc
-    coarse, refine = None, None
+    coarse, refine, weight = None, None, 0.0
     if name == "holo" and m.coarse.enabled:
         coarse = build_template(cfg, bev_grid, map_grid, section="model.coarse")
         refine = m.coarse.refine_iterations
@@ -223,5 +222,4 @@ def build_model(cfg: DictConfig, template_bev: BEVPerception | None = None) -> L
                 "model.coarse.refine_search_weight must be >= 0, and above 0 only with "
                 f"model.estimator.readout 'search', got {weight} with readout {est.readout!r}"
             )
-        return HOLO(bev, map_encoder, estimator, (bev_grid, map_grid), coarse, refine, weight)
-    return HOLO(bev, map_encoder, estimator, (bev_grid, map_grid), coarse, refine)
+    return HOLO(bev, map_encoder, estimator, (bev_grid, map_grid), coarse, refine, weight)

@@ -289,6 +289,16 @@ class PoseVolume(nn.Module):
         )  # [B, 2 (along, across), 2]
         return torch.einsum("bkc,bcd,bkd->bk", axes, cov, axes).clamp(min=0).sqrt().float()
 
+    def fractional_cell(self, pose_tile: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Relative poses [..., 3] -> continuous (yaw, row, column) indices [...] into the volume
+        (float64; integers at the candidates)."""
+        uv = self.map_grid.metric_to_pixel(pose_tile[..., :2].reshape(-1, 2).double())
+        uv = uv.view(*pose_tile.shape[:-1], 2)
+        r = self.shift_px
+        dyaw = pose_tile[..., 2].double() - self.yaws[0]
+        k = torch.atan2(torch.sin(dyaw), torch.cos(dyaw)) / self.yaw_step
+        return k, uv[..., 1] - self.map_grid.height / 2.0 + r, uv[..., 0] - self.map_grid.width / 2.0 + r
+
     def sample(self, score: torch.Tensor, pose_tile: torch.Tensor) -> torch.Tensor:
         """Scores [B, n_yaw, 2r+1, 2r+1] read at relative poses [B, K, 3] by trilinear interpolation
         between the candidates -> [B, K]. Outside the support, and beyond the searched shifts and
@@ -300,12 +310,7 @@ class PoseVolume(nn.Module):
         low = score.masked_fill(~finite, float("inf")).flatten(1).amin(1)
         low = torch.where(torch.isfinite(low), low, torch.zeros_like(low))
         filled = torch.where(finite, score, low[:, None, None, None])
-        uv = self.map_grid.metric_to_pixel(pose_tile[..., :2].reshape(-1, 2).double()).view(b, k, 2)
-        r = self.shift_px
-        j = uv[..., 0] - self.map_grid.width / 2.0 + r
-        i = uv[..., 1] - self.map_grid.height / 2.0 + r
-        dyaw = pose_tile[..., 2].double() - self.yaws[0]
-        kk = torch.atan2(torch.sin(dyaw), torch.cos(dyaw)) / self.yaw_step
+        kk, i, j = self.fractional_cell(pose_tile)
         grid = torch.stack([_unit(j, ns), _unit(i, ns), _unit(kk, n_yaw)], -1).view(b, 1, 1, k, 3)
         out = F.grid_sample(
             filled[:, None].float(), grid.float(), mode="bilinear", padding_mode="border", align_corners=True
@@ -316,15 +321,7 @@ class PoseVolume(nn.Module):
     def cell_of(self, pose_tile: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Nearest candidate of relative poses [B, 3] -> (flat index [B] into the volume, inside [B]:
         False where the pose lies outside the searched yaws or shifts)."""
-        uv = self.map_grid.metric_to_pixel(pose_tile[:, :2].double())
-        r = self.shift_px
-        j = torch.round(uv[:, 0] - self.map_grid.width / 2.0 + r).long()
-        i = torch.round(uv[:, 1] - self.map_grid.height / 2.0 + r).long()
-        dyaw = torch.atan2(
-            torch.sin(pose_tile[:, 2].double() - self.yaws[0]),
-            torch.cos(pose_tile[:, 2].double() - self.yaws[0]),
-        )
-        k = torch.round(dyaw / self.yaw_step).long()
+        k, i, j = (torch.round(x).long() for x in self.fractional_cell(pose_tile))
         n_yaw, ns, _ = self.volume_shape
         inside = (k >= 0) & (k < n_yaw) & (i >= 0) & (i < ns) & (j >= 0) & (j < ns)
         idx = (k.clamp(0, n_yaw - 1) * ns + i.clamp(0, ns - 1)) * ns + j.clamp(0, ns - 1)
